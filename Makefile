@@ -1,0 +1,38 @@
+# tsr-sil: `make demo` (set up + chapter scenario, recorded), `make test` (set up + tests).
+PY ?= python3
+VENV := .venv
+VPY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+PKGS := tsr_msgs_py tsr_plant tsr_planner tsr_controller
+PKG_FILES := $(shell find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export AMENT_PREFIX_PATH := $(abspath $(VENV))
+export ROS_LOG_DIR ?= $(abspath build/ros_log)
+ROS_DOMAIN_ID ?= $(shell echo $$(( ($$$$ % 100) + 100 )))
+export ROS_DOMAIN_ID
+
+.PHONY: install test demo bench clean
+
+$(VENV)/.deps: requirements.txt
+	$(PY) -m venv $(VENV)
+	$(VPY) -m pip install -q --disable-pip-version-check -r requirements.txt
+	touch $@
+
+$(STAMP): $(VENV)/.deps $(PKG_FILES)
+	$(VPY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall $(addprefix ./src/,$(PKGS))
+	touch $@
+
+install: $(STAMP)
+
+test: install
+	$(VPY) -m pytest -q tests
+
+demo: install
+	mkdir -p build
+	$(VENV)/bin/tsr-demo
+
+bench: install
+	$(VPY) bench/run.py
+
+clean:
+	rm -rf $(VENV) build

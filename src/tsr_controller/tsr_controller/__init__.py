@@ -1,0 +1,1 @@
+"""TSR tracking controller node and the SIL runner"""

@@ -1,0 +1,29 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "tsr_planner"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
+        ("lib/" + PACKAGE, ["scripts/planner_node", "scripts/tsr_plan"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="tsr-sil developers",
+    maintainer_email="dev@tsr-sil.example.org",
+    description="TSR minimum-fuel trajectory planner (CasADi collocation, IPOPT) and planner node",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "planner_node = tsr_planner.planner_node:main",
+            "tsr-plan = tsr_planner.cli:main"
+        ],
+    },
+)

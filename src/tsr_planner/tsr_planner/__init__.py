@@ -1,0 +1,1 @@
+"""TSR minimum-fuel trajectory planner (CasADi collocation, IPOPT) and planner node"""

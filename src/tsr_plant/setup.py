@@ -1,0 +1,28 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "tsr_plant"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
+        ("lib/" + PACKAGE, ["scripts/plant_node"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="tsr-sil developers",
+    maintainer_email="dev@tsr-sil.example.org",
+    description="TSR dynamics model (CasADi) and the plant node that owns simulated time",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "plant_node = tsr_plant.plant_node:main"
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""TSR dynamics model (CasADi) and the plant node that owns simulated time"""
