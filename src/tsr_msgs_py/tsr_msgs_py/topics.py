@@ -3,6 +3,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 STATE = "/tsr/state"  # sensor_msgs/JointState, see views.State
 COMMAND = "/tsr/command"  # sensor_msgs/JointState, see views.Command
+APPLIED_COMMAND = "/tsr/plant/applied_command"  # sensor_msgs/JointState: the saturated input the plant applied
 TRAJECTORY = "/tsr/trajectory"  # trajectory_msgs/JointTrajectory, latched
 PLANNER_STATUS = "/tsr/planner/status"  # diagnostic_msgs/DiagnosticArray, latched: last plan's metadata
 PLANT_STATUS = "/tsr/plant/status"  # diagnostic_msgs/DiagnosticArray, latched: run state / terminal status
@@ -13,6 +14,7 @@ DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
 
 PLAN_SERVICE = "/tsr/planner/plan"  # std_srvs/Trigger: plan from the scenario's initial state
 REPLAN_SERVICE = "/tsr/planner/replan"  # std_srvs/Trigger: replan from the latest state, warm-started
+PLANT_START_SERVICE = "/tsr/plant/start"  # std_srvs/Trigger: start stepping (when autostart is false)
 
 # Lockstep streams: reliable, keep a few, volatile.
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -34,6 +36,7 @@ VIS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=Reli
 TOPIC_TYPES = {
     STATE: ("sensor_msgs/msg/JointState", STATE_QOS),
     COMMAND: ("sensor_msgs/msg/JointState", COMMAND_QOS),
+    APPLIED_COMMAND: ("sensor_msgs/msg/JointState", COMMAND_QOS),
     TRAJECTORY: ("trajectory_msgs/msg/JointTrajectory", TRAJECTORY_QOS),
     PLANNER_STATUS: ("diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS),
     PLANT_STATUS: ("diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS),

@@ -1,0 +1,31 @@
+# Plant node parameters: the chapter's scenario (section 5.3), SI units. Use with
+#   ros2 run tsr_plant plant_node --ros-args --params-file <prefix>/share/tsr_plant/config/plant.yaml
+/**:
+  ros__parameters:
+    model_variant: coupled        # coupled | chapter | rod
+    m_B: 2.0                      # robot mass [kg]
+    I_B: 0.1                      # robot inertia about y_B [kg m^2]
+    mu: 0.0045                    # tether line density [kg/m]
+    d: 0.3                        # |CB| [m]
+    d_M: 0.2                      # attitude thruster arm [m]
+    orbit_altitude_m: 500000.0    # circular orbit; omega = sqrt(GM / (R_E + h)^3)
+    control_period_s: 0.1
+    substeps: 10
+    integrator: rk4               # rk4 | cvodes
+    timing_mode: lockstep         # lockstep | free
+    real_time_factor: 1.0         # free mode; 0 = as fast as possible
+    lockstep_timeout_s: 1.0
+    end_time_s: 300.0
+    autostart: true
+    initial_length_m: 1.0
+    initial_deploy_rate_mps: 10.0
+    initial_theta_rad: 0.0
+    initial_phi_rad: 0.0
+    apply_deviation: false        # true: +0.1 m on l and +5 deg on theta
+    deviation_length_m: 0.1
+    deviation_angle_deg: 5.0
+    deploy_accel_min: -0.2
+    deploy_accel_max: 0.1
+    thrust_max: 0.2
+    publish_visualization: true
+    diagnostics_period_s: 1.0

@@ -1,0 +1,303 @@
+"""ROS 2 shell around the plant: parameters, /clock, state out, commands in, diagnostics."""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rcl_interfaces.msg import SetParametersResult
+
+from tsr_msgs_py import topics
+from tsr_msgs_py.params import ParamSpec, check_choices, declare_parameters
+from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, ValidationError,
+                               make_diagnostic_array, make_diagnostic_status, seconds_to_stamp,
+                               stamp_to_nanoseconds)
+
+from . import model, scenario
+from .integrator import INTEGRATORS
+from .plant_core import TIMING_MODES, Plant, PlantConfig
+
+_P = model.Params()
+PARAMS = [
+    ParamSpec("model_variant", "coupled", "dynamics model the plant integrates", choices=model.VARIANTS),
+    ParamSpec("m_B", _P.m_B, "robot mass [kg]", (1e-3, 1e4)),
+    ParamSpec("I_B", _P.I_B, "robot moment of inertia about y_B [kg m^2]", (1e-6, 1e4)),
+    ParamSpec("mu", _P.mu, "tether line density [kg/m]", (0.0, 1.0)),
+    ParamSpec("d", _P.d, "distance from tether attachment C to robot centre B [m]", (1e-3, 10.0)),
+    ParamSpec("d_M", _P.d_M, "attitude thruster arm [m]", (1e-3, 10.0)),
+    ParamSpec("orbit_altitude_m", 500e3, "circular orbit altitude; sets the orbit rate omega [m]", (1e5, 4e7)),
+    ParamSpec("control_period_s", 0.1, "control period: state published and input held this long [s]", (1e-3, 10.0)),
+    ParamSpec("substeps", 10, "integrator sub-steps per control period", (1, 10000)),
+    ParamSpec("integrator", "rk4", "rk4 (fixed step) or cvodes (adaptive, tol 1e-10)", choices=INTEGRATORS),
+    ParamSpec("timing_mode", "lockstep", "lockstep: step when the command for the current time arrives; "
+              "free: step on a wall timer", choices=TIMING_MODES),
+    ParamSpec("real_time_factor", 1.0, "free mode speed: simulated s per wall s; 0 = as fast as possible", (0.0, 1e6)),
+    ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command, then hold the last one [s]",
+              (1e-3, 3600.0)),
+    ParamSpec("end_time_s", 300.0, "simulated end time; 0 = run until stopped [s]", (0.0, 1e7)),
+    ParamSpec("autostart", True, "start stepping at once; if false, wait for the start service"),
+    ParamSpec("initial_length_m", scenario.INITIAL_LENGTH_M, "initial deployed length l [m]", (1e-3, 1e6)),
+    ParamSpec("initial_deploy_rate_mps", scenario.INITIAL_DEPLOY_RATE_MPS, "initial deploy rate l_dot [m/s]",
+              (-100.0, 100.0)),
+    ParamSpec("initial_theta_rad", 0.0, "initial tether angle theta [rad]", (-math.pi, math.pi)),
+    ParamSpec("initial_phi_rad", 0.0, "initial attitude phi [rad]", (-math.pi, math.pi)),
+    ParamSpec("apply_deviation", False, "add the chapter's initial deviations to l and theta"),
+    ParamSpec("deviation_length_m", scenario.DEVIATION_LENGTH_M, "initial length deviation [m]", (-1e3, 1e3)),
+    ParamSpec("deviation_angle_deg", math.degrees(scenario.DEVIATION_ANGLE_RAD), "initial theta deviation [deg]",
+              (-90.0, 90.0)),
+    ParamSpec("deploy_accel_min", scenario.PLANT_LIMITS.deploy_accel_min, "deploy acceleration lower limit [m/s^2]",
+              (-100.0, 100.0)),
+    ParamSpec("deploy_accel_max", scenario.PLANT_LIMITS.deploy_accel_max, "deploy acceleration upper limit [m/s^2]",
+              (-100.0, 100.0)),
+    ParamSpec("thrust_max", scenario.PLANT_LIMITS.thrust_max, "thrust limit |F_Bx|, |F_Bz|, |F_M| [N]", (1e-6, 1e3)),
+    ParamSpec("publish_visualization", True, "publish robot pose and tether marker for Foxglove / RViz"),
+    ParamSpec("diagnostics_period_s", 1.0, "simulated time between periodic diagnostics [s]", (1e-3, 1e6)),
+]
+
+
+def config_from_values(v: dict) -> PlantConfig:
+    """Build (and so validate) a PlantConfig from parameter values; raises ModelError with the reason."""
+    reason = check_choices(PARAMS, v)
+    if reason:
+        raise model.ModelError(reason)
+    params = model.Params(m_B=v["m_B"], I_B=v["I_B"], mu=v["mu"], d=v["d"], d_M=v["d_M"],
+                          omega=model.circular_orbit_rate(v["orbit_altitude_m"]))
+    x0 = np.array([v["initial_length_m"], v["initial_deploy_rate_mps"], v["initial_theta_rad"], 0.0,
+                   v["initial_phi_rad"], 0.0])
+    if v["apply_deviation"]:
+        x0[0] += v["deviation_length_m"]
+        x0[2] += math.radians(v["deviation_angle_deg"])
+    limits = scenario.InputLimits(v["deploy_accel_min"], v["deploy_accel_max"], v["thrust_max"])
+    return PlantConfig(variant=v["model_variant"], params=params, control_period_s=v["control_period_s"],
+                       substeps=int(v["substeps"]), integrator=v["integrator"], limits=limits,
+                       initial_state=tuple(x0), end_time_s=v["end_time_s"], timing_mode=v["timing_mode"],
+                       real_time_factor=v["real_time_factor"], lockstep_timeout_s=v["lockstep_timeout_s"])
+
+
+class PlantNode(Node):
+    """Publishes /clock and the state every control period; steps on commands (lockstep) or a timer."""
+
+    def __init__(self, name: str = "plant", **kwargs):
+        super().__init__(name, **kwargs)
+        self._values = declare_parameters(self, PARAMS)
+        self.config = config_from_values(self._values)  # defaults and overrides must be valid
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.plant = Plant(self.config)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseStamped
+        from rosgraph_msgs.msg import Clock as ClockMsg
+        from sensor_msgs.msg import JointState
+        from std_srvs.srv import Trigger
+        from visualization_msgs.msg import Marker
+
+        self._ClockMsg, self._PoseStamped, self._Marker = ClockMsg, PoseStamped, Marker
+        self.state_pub = self.create_publisher(JointState, topics.STATE, topics.STATE_QOS)
+        self.applied_pub = self.create_publisher(JointState, topics.APPLIED_COMMAND, topics.COMMAND_QOS)
+        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.CLOCK_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.DIAGNOSTICS_QOS)
+        self.status_pub = self.create_publisher(DiagnosticArray, topics.PLANT_STATUS, topics.STATUS_QOS)
+        self.pose_pub = self.create_publisher(PoseStamped, topics.ROBOT_POSE, topics.VIS_QOS)
+        self.marker_pub = self.create_publisher(Marker, topics.TETHER_MARKER, topics.VIS_QOS)
+        self.create_subscription(JointState, topics.COMMAND, self._on_command, topics.COMMAND_QOS)
+        self.create_service(Trigger, topics.PLANT_START_SERVICE, self._on_start)
+
+        self.u_hold = np.zeros(4)  # last valid command; zero until one arrives
+        self.pending: Command | None = None
+        self.rejected = 0
+        self.timeouts = 0
+        self.last_error = ""
+        self.running = False
+        self.done = False
+        self._last_diag_ns = -1
+        self._last_publish_wall = 0.0
+        self._timer = None
+        self._publish_status(DIAG_OK, "waiting for start" if not self._values["autostart"] else "running")
+        if self._values["autostart"]:
+            self.start()
+
+    # --- parameters -----------------------------------------------------------------------------
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        proposed = dict(self._values)
+        proposed.update({p.name: p.value for p in params})
+        try:
+            config_from_values(proposed)
+        except (model.ModelError, TypeError, KeyError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if self.running and any(p.name not in ("publish_visualization", "diagnostics_period_s",
+                                               "real_time_factor", "lockstep_timeout_s") for p in params):
+            return SetParametersResult(successful=False, reason="the model and scenario are fixed while running")
+        self._values = proposed
+        self.config = config_from_values(proposed)
+        if not self.running:
+            self.plant = Plant(self.config)
+        return SetParametersResult(successful=True)
+
+    # --- run control ----------------------------------------------------------------------------
+    def start(self) -> None:
+        if self.running or self.done:
+            return
+        self.running = True
+        cfg = self.config
+        if cfg.timing_mode == "lockstep":
+            period = min(cfg.lockstep_timeout_s / 4, 0.05)
+            self._timer = self.create_timer(period, self._lockstep_watchdog, clock=self._steady)
+        else:
+            rtf = cfg.real_time_factor
+            period = cfg.control_period_s / rtf if rtf > 0 else 1e-4
+            self._timer = self.create_timer(period, self._free_tick, clock=self._steady)
+        self._publish_status(DIAG_OK, "running")
+        self._publish_state()
+
+    def _on_start(self, request, response):
+        if self.done:
+            response.success, response.message = False, "the run has finished"
+        else:
+            self.start()
+            response.success, response.message = True, f"running at t={self.plant.t:.3f} s"
+        return response
+
+    # --- commands -------------------------------------------------------------------------------
+    def _on_command(self, msg) -> None:
+        try:
+            cmd = Command.from_msg(msg)
+        except ValidationError as exc:
+            self._reject(f"command rejected: {exc}")
+            return
+        stamp_ns = stamp_to_nanoseconds(msg.header.stamp)
+        if self.config.timing_mode == "free":
+            self.u_hold = cmd.u
+            return
+        if stamp_ns < self.plant.t_ns:
+            return  # a late answer to a state already stepped past (after a timeout): ignore
+        if stamp_ns > self.plant.t_ns:
+            self._reject(f"command stamped {stamp_ns * 1e-9:.3f} s is ahead of the plant time {self.plant.t:.3f} s")
+            return
+        self.u_hold = cmd.u
+        if self.running and not self.done:
+            self._step()
+
+    def _reject(self, reason: str) -> None:
+        self.rejected += 1
+        self.last_error = reason
+        self.get_logger().warning(f"{reason}; holding the last valid command {self.u_hold.tolist()}")
+        self._publish_diagnostics(DIAG_WARN, reason)
+
+    # --- stepping -------------------------------------------------------------------------------
+    def _lockstep_watchdog(self) -> None:
+        if self.done:
+            return
+        if time.monotonic() - self._last_publish_wall > self.config.lockstep_timeout_s:
+            self.timeouts += 1
+            reason = f"no command for t={self.plant.t:.3f} s within {self.config.lockstep_timeout_s} s"
+            self.last_error = reason
+            self.get_logger().warning(f"{reason}; holding {self.u_hold.tolist()}")
+            self._publish_diagnostics(DIAG_WARN, reason)
+            self._step()
+
+    def _free_tick(self) -> None:
+        if not self.done:
+            self._step()
+
+    def _step(self) -> None:
+        try:
+            applied, mask = self.plant.advance(self.u_hold)
+        except FloatingPointError as exc:
+            self.done = True
+            self.last_error = str(exc)
+            self.get_logger().error(str(exc))
+            self._publish_status(DIAG_ERROR, f"diverged: {exc}")
+            return
+        self.applied_pub.publish(Command(self.plant.t - self.config.control_period_s, applied).to_msg())
+        if mask.any():
+            self.last_error = f"input saturated on {[n for n, m in zip(model.INPUT_NAMES, mask) if m]}"
+        self._publish_state()
+        if self.plant.finished:
+            self.done = True
+            self._publish_status(DIAG_OK, f"finished at t={self.plant.t:.3f} s")
+            self._publish_diagnostics(DIAG_OK, "finished")
+            self.get_logger().info(f"scenario end reached at t={self.plant.t:.3f} s; x={self.plant.x.tolist()}")
+
+    def _publish_state(self) -> None:
+        plant = self.plant
+        t = plant.t
+        clock = self._ClockMsg()
+        clock.clock = seconds_to_stamp(t)
+        self.clock_pub.publish(clock)
+        self.state_pub.publish(State(t, plant.x).to_msg())
+        if self._values["publish_visualization"]:
+            self._publish_visualization(t, plant.x)
+        period_ns = int(round(self._values["diagnostics_period_s"] * 1e9))
+        if self._last_diag_ns < 0 or plant.t_ns - self._last_diag_ns >= period_ns:
+            self._publish_diagnostics(DIAG_OK if not self.last_error else DIAG_WARN,
+                                      self.last_error or "running")
+        self._last_publish_wall = time.monotonic()
+
+    def _publish_visualization(self, t: float, x: np.ndarray) -> None:
+        from geometry_msgs.msg import Point
+
+        c, b = model.point_C(x), model.point_B(x, self.config.params.d)
+        pose = self._PoseStamped()
+        pose.header.stamp = seconds_to_stamp(t)
+        pose.header.frame_id = "orbital"
+        pose.pose.position.x, pose.pose.position.z = float(b[0]), float(b[1])
+        # x_B = (cos phi, 0, -sin phi): a rotation by +phi about y
+        pose.pose.orientation.y, pose.pose.orientation.w = math.sin(x[4] / 2), math.cos(x[4] / 2)
+        self.pose_pub.publish(pose)
+        marker = self._Marker()
+        marker.header = pose.header
+        marker.ns, marker.id, marker.type, marker.action = "tether", 0, self._Marker.LINE_STRIP, self._Marker.ADD
+        marker.scale.x = 2.0
+        marker.color.r, marker.color.g, marker.color.b, marker.color.a = 0.9, 0.6, 0.1, 1.0
+        marker.pose.orientation.w = 1.0
+        marker.points = [Point(), Point(x=float(c[0]), z=float(c[1])), Point(x=float(b[0]), z=float(b[1]))]
+        self.marker_pub.publish(marker)
+
+    def _publish_diagnostics(self, level: int, message: str) -> None:
+        plant = self.plant
+        self._last_diag_ns = plant.t_ns
+        values = {"sim_time_s": plant.t, "steps": plant.k, "rejected_commands": self.rejected,
+                  "lockstep_timeouts": self.timeouts, "held_command": self.u_hold.tolist(),
+                  "model_variant": self.config.variant, "timing_mode": self.config.timing_mode}
+        for name, n in zip(model.INPUT_NAMES, plant.saturated_steps):
+            values[f"saturated_steps_{name}"] = int(n)
+        status = make_diagnostic_status("tsr_plant", level, message, values)
+        self.diag_pub.publish(make_diagnostic_array(plant.t, [status]))
+
+    def _publish_status(self, level: int, message: str) -> None:
+        values = {"sim_time_s": self.plant.t, "state": self.plant.x.tolist(), "done": self.done}
+        self.status_pub.publish(make_diagnostic_array(self.plant.t, [make_diagnostic_status(
+            "tsr_plant/run", level, message, values)]))
+
+
+def main(argv=None) -> int:
+    args = sys.argv if argv is None else argv
+    rclpy.init(args=args)
+    try:
+        node = PlantNode()
+    except model.ModelError as exc:
+        print(f"plant_node: refused parameters: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.get_logger().info(f"stopped at t={node.plant.t:.3f} s after {node.plant.k} steps")
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
