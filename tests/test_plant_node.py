@@ -1,0 +1,161 @@
+"""The plant node in-process: lockstep determinism, bad input, timeouts, saturation, parameters."""
+import math
+
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+
+from conftest import spin_until
+from tsr_msgs_py import topics
+from tsr_msgs_py.views import Command, State, diagnostic_values
+
+
+def make_graph(ctx, controller, overrides=(), record_diagnostics=False):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from tsr_plant.plant_node import PlantNode
+
+    plant = PlantNode(context=ctx, parameter_overrides=[Parameter("autostart", value=False),
+                                                         Parameter("publish_visualization", value=False),
+                                                         *overrides])
+    peer = rclpy.create_node("peer", context=ctx)
+    pub = peer.create_publisher(JointState, topics.COMMAND, topics.COMMAND_QOS)
+    log = {"states": [], "applied": [], "diag": []}
+
+    def on_state(msg):
+        state = State.from_msg(msg)
+        log["states"].append(np.concatenate([[state.t], state.x]))
+        out = controller(state)
+        if out is not None:
+            pub.publish(out)
+
+    peer.create_subscription(JointState, topics.STATE, on_state, topics.STATE_QOS)
+    peer.create_subscription(JointState, topics.APPLIED_COMMAND,
+                             lambda m: log["applied"].append(Command.from_msg(m).u), topics.COMMAND_QOS)
+    peer.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, lambda m: log["diag"].extend(m.status),
+                             topics.DIAGNOSTICS_QOS)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(plant)
+    ex.add_node(peer)
+    assert spin_until(ex, lambda: plant.count_subscribers(topics.STATE) >= 1
+                      and plant.count_publishers(topics.COMMAND) >= 1
+                      and peer.count_publishers(topics.DIAGNOSTICS) >= 1)
+    return plant, ex, log, pub
+
+
+def pd_controller(state):
+    l, ld, th, thd, ph, phd = state.x
+    u = [-0.04 - 0.01 * (ld - 5.0), -0.5 * th - 5.0 * thd, 0.02 * math.sin(state.t), -0.3 * ph - 0.5 * phd]
+    return Command(state.t, u).to_msg()
+
+
+def run_lockstep(ctx, end=20.0):
+    plant, ex, log, _ = make_graph(ctx, pd_controller, [Parameter("end_time_s", value=end)])
+    plant.start()
+    assert spin_until(ex, lambda: plant.done, 60)
+    spin_until(ex, lambda: len(log["states"]) > plant.plant.k, 5)  # the final state in flight
+    ex.shutdown()
+    return plant, np.array(log["states"])
+
+
+def test_lockstep_runs_are_bit_identical(ros_context):
+    import rclpy
+
+    plant_a, a = run_lockstep(ros_context)
+    ctx2 = rclpy.Context()
+    rclpy.init(context=ctx2)
+    try:
+        plant_b, b = run_lockstep(ctx2)
+    finally:
+        rclpy.try_shutdown(context=ctx2)
+    assert plant_a.timeouts == 0 and plant_b.timeouts == 0
+    assert a.shape == (201, 7)  # t = 0, 0.1, ..., 20 s
+    assert np.array_equal(a, b)
+    assert np.all(np.diff(a[:, 0]) > 0)
+
+
+def test_bad_commands_are_rejected_reported_and_the_last_valid_one_held(ros_context):
+    sent = {"n": 0}
+
+    def controller(state):
+        sent["n"] += 1
+        msg = Command(state.t, [-0.05, 0.01, 0.0, 0.0]).to_msg()
+        if 10 <= sent["n"] < 13:
+            msg.effort = [math.nan, 0.0, 0.0, 0.0]
+        elif sent["n"] == 13:
+            msg.effort = [0.0, 0.0]  # wrong length
+        return msg
+
+    plant, ex, log, _ = make_graph(ros_context, controller, [Parameter("end_time_s", value=3.0),
+                                                             Parameter("lockstep_timeout_s", value=0.05)])
+    plant.start()
+    assert spin_until(ex, lambda: plant.done, 30)
+    spin_until(ex, lambda: False, 0.2)
+    assert plant.rejected == 4 and plant.plant.k == 30
+    warns = [s for s in log["diag"] if s.level == b"\x01" and "rejected" in s.message]
+    assert len(warns) == 4 and any("non-finite" in s.message for s in warns)
+    assert any("expected 4 values" in s.message for s in warns)
+    assert all(np.allclose(u, [-0.05, 0.01, 0.0, 0.0]) for u in log["applied"])  # held, never NaN
+    ex.shutdown()
+
+
+def test_missing_commands_time_out_and_hold(ros_context):
+    plant, ex, log, _ = make_graph(ros_context, lambda s: None, [Parameter("end_time_s", value=0.5),
+                                                                  Parameter("lockstep_timeout_s", value=0.02)])
+    plant.start()
+    assert spin_until(ex, lambda: plant.done, 30)
+    assert plant.timeouts == 5
+    assert np.allclose(plant.plant.x[1], 10.0)  # zero deploy acceleration held
+    assert any("no command" in s.message for s in log["diag"])
+    ex.shutdown()
+
+
+def test_inputs_are_saturated_to_plant_limits_and_counted(ros_context):
+    plant, ex, log, _ = make_graph(ros_context, lambda s: Command(s.t, [-1.0, 0.5, -0.1, -0.3]).to_msg(),
+                                   [Parameter("end_time_s", value=1.0)])
+    plant.start()
+    assert spin_until(ex, lambda: any(s.message == "finished" for s in log["diag"]), 30)
+    np.testing.assert_allclose(log["applied"][-1], [-0.2, 0.2, -0.1, -0.2])
+    assert plant.plant.saturated_steps.tolist() == [10, 10, 0, 10]
+    last = diagnostic_values([s for s in log["diag"] if s.name == "tsr_plant"][-1])
+    assert last["saturated_steps_F_Bz"] == "0" and last["saturated_steps_l_ddot0"] == "10"
+    ex.shutdown()
+
+
+def test_bad_parameters_are_refused_with_a_reason(ros_context):
+    from tsr_plant.plant_node import PlantNode
+
+    plant = PlantNode(context=ros_context, parameter_overrides=[Parameter("autostart", value=False)])
+    result = plant.set_parameters([Parameter("deploy_accel_min", value=0.5)])[0]
+    assert not result.successful and "min 0.5 > max 0.1" in result.reason
+    result = plant.set_parameters([Parameter("model_variant", value="lumped")])[0]
+    assert not result.successful and "coupled" in result.reason
+    result = plant.set_parameters([Parameter("mu", value=-1.0)])[0]
+    assert not result.successful
+    assert plant.get_parameter("mu").value == pytest.approx(0.0045)
+    result = plant.set_parameters([Parameter("apply_deviation", value=True)])[0]
+    assert result.successful
+    np.testing.assert_allclose(plant.plant.x[[0, 2]], [1.1, math.radians(5)])
+    plant.destroy_node()
+
+
+def test_free_running_as_fast_as_possible_and_terminal_status(ros_context):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    plant, ex, log, _ = make_graph(ros_context, lambda s: None, [
+        Parameter("end_time_s", value=2.0), Parameter("timing_mode", value="free"),
+        Parameter("real_time_factor", value=0.0)])
+    plant.start()
+    assert spin_until(ex, lambda: plant.done, 30)
+    assert plant.plant.k == 20 and plant.timeouts == 0
+    late = rclpy.create_node("late", context=ros_context)
+    got = []
+    late.create_subscription(DiagnosticArray, topics.PLANT_STATUS, lambda m: got.extend(m.status),
+                             topics.STATUS_QOS)
+    ex.add_node(late)
+    assert spin_until(ex, lambda: bool(got), 10)
+    assert got[-1].message.startswith("finished at t=2.000")
+    ex.shutdown()
