@@ -1,0 +1,105 @@
+"""Installation: executables resolve the way `ros2 run` does, start, and colcon builds the workspace."""
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGES = ("tsr_msgs_py", "tsr_plant", "tsr_planner", "tsr_controller")
+
+
+def declared_executables():
+    """(package, executable) for every ros2-run wrapper a package installs."""
+    return [(pkg, exe.name) for pkg in PACKAGES for exe in sorted((REPO / "src" / pkg / "scripts").iterdir())]
+
+
+def ros2_run_path(package, executable):
+    """What `ros2 run` does: the package prefix from the ament index, then lib/<pkg>/<exe>, executable."""
+    from ament_index_python.packages import get_package_prefix
+
+    path = Path(get_package_prefix(package)) / "lib" / package / executable
+    assert path.is_file(), f"{path} missing"
+    assert os.access(path, os.X_OK), f"{path} not executable"
+    return path
+
+
+@pytest.mark.parametrize("package, executable", declared_executables())
+def test_every_executable_resolves_like_ros2_run(package, executable):
+    path = ros2_run_path(package, executable)
+    assert path.read_text().startswith("#!/bin/sh")
+    share = Path(os.environ["AMENT_PREFIX_PATH"].split(os.pathsep)[0]) / "share"
+    assert (share / "ament_index/resource_index/packages" / package).is_file()
+    assert (share / package / "package.xml").is_file()
+
+
+CLI_EXECUTABLES = [("tsr_msgs_py", "tsr_bag"), ("tsr_planner", "tsr_plan"), ("tsr_controller", "tsr_sil"),
+                   ("tsr_controller", "tsr_reproduce")]
+CLI_EXECUTABLES = [c for c in CLI_EXECUTABLES if c in ()]  # grows as the tools land
+
+
+@pytest.mark.parametrize("package, executable", CLI_EXECUTABLES)
+def test_command_line_tools_start_and_print_help(package, executable):
+    out = subprocess.run([str(ros2_run_path(package, executable)), "--help"], capture_output=True, text=True,
+                         timeout=60, cwd="/")
+    assert out.returncode == 0, out.stderr
+    assert "usage" in out.stdout.lower()
+
+
+def test_plant_node_starts_publishes_and_stops_on_sigint(ros_context):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    from conftest import spin_until
+    from tsr_msgs_py import topics
+
+    exe = ros2_run_path("tsr_plant", "plant_node")
+    share = Path(os.environ["AMENT_PREFIX_PATH"].split(os.pathsep)[0]) / "share/tsr_plant/config/plant.yaml"
+    proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(share), "-p", "lockstep_timeout_s:=0.01",
+                             "-p", "end_time_s:=1000.0"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, cwd="/")
+    node = rclpy.create_node("probe", context=ros_context)
+    got = []
+    node.create_subscription(JointState, topics.STATE, got.append, topics.STATE_QOS)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    try:
+        assert spin_until(ex, lambda: len(got) >= 3, 30), "no state from plant_node"
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+        ex.shutdown()
+    assert proc.returncode == 0, out
+    assert "stopped at t=" in out
+    assert list(got[0].name) == ["tether_length", "tether_angle", "attitude"]
+
+
+def test_bad_parameters_make_plant_node_exit_with_the_reason():
+    exe = ros2_run_path("tsr_plant", "plant_node")
+    out = subprocess.run([str(exe), "--ros-args", "-p", "model_variant:=lumped"], capture_output=True, text=True,
+                         timeout=60, cwd="/")
+    assert out.returncode == 2
+    assert "refused parameters" in out.stderr and "lumped" in out.stderr
+
+
+@pytest.mark.skipif(shutil.which("colcon", path=str(Path(sys.executable).parent)) is None,
+                    reason="colcon-common-extensions not installed")
+def test_colcon_builds_the_workspace(tmp_path):
+    colcon = str(Path(sys.executable).parent / "colcon")
+    listing = subprocess.run([colcon, "list", "--base-paths", str(REPO / "src")], capture_output=True, text=True,
+                             timeout=120, cwd=tmp_path)
+    assert listing.returncode == 0, listing.stderr
+    for pkg in PACKAGES:
+        assert f"{pkg}\t" in listing.stdout and "(ros.ament_python)" in listing.stdout, listing.stdout
+    build = subprocess.run([colcon, "build", "--base-paths", str(REPO / "src"), "--build-base", "build",
+                            "--install-base", "install"], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert build.returncode == 0, build.stdout + build.stderr
+    for pkg, exe in declared_executables():
+        path = tmp_path / "install" / pkg / "lib" / pkg / exe
+        assert path.is_file() and os.access(path, os.X_OK), path
+        assert (tmp_path / "install" / pkg / "share/ament_index/resource_index/packages" / pkg).is_file()
