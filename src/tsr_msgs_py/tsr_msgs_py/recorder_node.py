@@ -1,0 +1,225 @@
+"""Bag recorder node: raw (CDR) subscriptions written through bag.BagWriter.
+
+In-process use (the SIL runner):
+    rec = BagRecorder("tsr_recorder", "run.mcap")          # default: every topic of topics.TOPIC_TYPES
+    executor.add_node(rec); ...; rec.close(); rec.destroy_node()
+
+Standalone: `python -m tsr_msgs_py.recorder_node --out run.mcap [--topics T ...] [--all]`;
+SIGINT / SIGTERM finalize the file.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from typing import Iterable
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from . import topics as T
+from .bag import DEFAULT_CHUNK_SIZE, BagWriter, message_class, normalize_type
+
+ALL = "all"
+# Hidden from 'all' mode: ROS housekeeping, not run data.
+EXCLUDED_IN_ALL = ("/rosout", "/parameter_events")
+# Subscription depth: the recorder must never be the bottleneck of a lockstep run.
+RECORD_DEPTH = 1000
+
+
+def _recording_qos(offered: QoSProfile) -> QoSProfile:
+    """Same reliability and durability as offered, deep keep-last history."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(RECORD_DEPTH, int(offered.depth)),
+                      reliability=offered.reliability, durability=offered.durability)
+
+
+def _adapt_to_publishers(infos) -> QoSProfile:
+    """Like rosbag2: reliable / transient_local only if every publisher offers it."""
+    rel = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+    tl = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE if rel else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if tl else DurabilityPolicy.VOLATILE)
+
+
+class BagRecorder(Node):
+    """Record topics to a rosbag2-compatible MCAP file.
+
+    topics: None -> the TSR topics (topics.TOPIC_TYPES); 'all' -> every topic found by periodic
+    discovery (except /rosout, /parameter_events); or a list of names (TSR topics subscribe at once,
+    others when discovery finds their type).
+    logTime = receive time (rmw receive stamp, or the node clock with use_sim_time), publishTime =
+    the publisher's source timestamp.
+    """
+
+    def __init__(self, node_name: str = "tsr_bag_recorder", path="tsr.mcap", topics: Iterable[str] | str | None = None,
+                 compression: str = "zstd", chunk_size: int = DEFAULT_CHUNK_SIZE, discovery_period: float = 0.5,
+                 **node_kwargs):
+        super().__init__(node_name, **node_kwargs)
+        self.writer = BagWriter(path, compression=compression, chunk_size=chunk_size,
+                                custom_data={"recorder": node_name})
+        self.path = self.writer.path
+        self._all = topics == ALL
+        if topics is None:
+            wanted = list(T.TOPIC_TYPES)
+        elif self._all:
+            wanted = []
+        else:
+            wanted = [topics] if isinstance(topics, str) else list(topics)
+        self._wanted = wanted
+        self._subs: dict[str, object] = {}
+        self._use_sim = bool(self.get_parameter("use_sim_time").value)
+        self._closed = False
+        for topic in wanted:
+            if topic in T.TOPIC_TYPES:
+                type_name, qos = T.TOPIC_TYPES[topic]
+                self._subscribe(topic, type_name, qos)
+        self._timer = None
+        if self._all or any(t not in self._subs for t in wanted):
+            # steady clock: discovery must run also while a sim clock stands still
+            self._timer = self.create_timer(discovery_period, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._discover()
+
+    # -- subscriptions --------------------------------------------------------------------------
+    def _subscribe(self, topic: str, type_name: str, offered_qos: QoSProfile, offered_list=None) -> None:
+        type_name = normalize_type(type_name)
+        cls = message_class(type_name)
+        self.writer.add_topic(topic, type_name, qos=offered_list if offered_list else offered_qos)
+
+        def callback(data, info, _topic=topic, _type=type_name):
+            self._on_message(_topic, _type, data, info)
+
+        self._subs[topic] = self.create_subscription(cls, topic, callback, _recording_qos(offered_qos), raw=True)
+        self.get_logger().debug(f"recording {topic} [{type_name}]")
+
+    def _discover(self) -> None:
+        if self._closed:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or not types:
+                continue
+            if self._all:
+                if topic in EXCLUDED_IN_ALL:
+                    continue
+            elif topic not in self._wanted:
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            try:
+                if topic in T.TOPIC_TYPES:
+                    type_name, qos = T.TOPIC_TYPES[topic]
+                    self._subscribe(topic, type_name, qos)
+                else:
+                    self._subscribe(topic, types[0], _adapt_to_publishers(infos), [i.qos_profile for i in infos])
+            except Exception as exc:  # e.g. a type not installed here: skip it, keep recording
+                self.get_logger().warning(f"cannot record {topic} [{types[0]}]: {exc}")
+                self._subs[topic] = None
+
+    def _on_message(self, topic: str, type_name: str, data: bytes, info) -> None:
+        if self._closed:
+            return
+        recv = int(info.get("received_timestamp") or 0) if isinstance(info, dict) else 0
+        if self._use_sim:
+            recv = self.get_clock().now().nanoseconds
+        elif recv <= 0:
+            recv = time.time_ns()
+        sent = int(info.get("source_timestamp") or recv) if isinstance(info, dict) else recv
+        seq = info.get("publication_sequence_number") or 0 if isinstance(info, dict) else 0
+        self.writer.write(topic, type_name, data, recv, sent, seq)
+
+    # -- queries / shutdown ---------------------------------------------------------------------
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic so far."""
+        return self.writer.counts()
+
+    @property
+    def recorded_topics(self) -> list[str]:
+        return [t for t, s in self._subs.items() if s is not None]
+
+    def close(self) -> None:
+        """Stop recording and finalize the bag (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._timer is not None:
+            self._timer.cancel()
+        self.writer.close()
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", "-o", default=None, help="output .mcap file (default: tsr_<time>.mcap)")
+    parser.add_argument("--topics", nargs="+", default=None,
+                        help="topics to record (default: all TSR topics of tsr_msgs_py.topics)")
+    parser.add_argument("--all", "-a", action="store_true", help="record every discovered topic")
+    parser.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd")
+    parser.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE, help="chunk size in bytes")
+    parser.add_argument("--node-name", default="tsr_bag_recorder")
+    parser.add_argument("--use-sim-time", action="store_true", help="log times from /clock")
+
+
+def run(args) -> int:
+    """Record until SIGINT / SIGTERM, then finalize the file. Returns the exit code."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+
+    out = args.out or time.strftime("tsr_%Y%m%d_%H%M%S.mcap")
+    if args.all and args.topics:
+        print("tsr-bag record: give either --topics or --all, not both", file=sys.stderr)
+        return 2
+    topics = ALL if args.all else args.topics
+    stop = []
+
+    def on_signal(signum, _frame):
+        stop.append(signum)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    rec = None
+    try:
+        overrides = [Parameter("use_sim_time", value=True)] if args.use_sim_time else []
+        try:
+            rec = BagRecorder(args.node_name, out, topics, compression=args.compression,
+                              chunk_size=args.chunk_size, parameter_overrides=overrides)
+        except Exception as exc:
+            print(f"tsr-bag record: {exc}", file=sys.stderr)
+            return 1
+        print(f"recording to {rec.path} ({'all topics' if topics == ALL else ', '.join(rec._wanted)})", flush=True)
+        executor = SingleThreadedExecutor()
+        executor.add_node(rec)
+        while not stop:
+            executor.spin_once(timeout_sec=0.1)
+        rec.close()
+        counts = rec.counts()
+        print(f"stopped by {signal.Signals(stop[0]).name}: {sum(counts.values())} messages written to {rec.path}",
+              flush=True)
+        for topic, n in sorted(counts.items()):
+            print(f"  {topic}: {n}", flush=True)
+        executor.remove_node(rec)
+        return 0
+    finally:
+        if rec is not None:
+            rec.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="recorder_node", description="Record TSR topics to a rosbag2-compatible MCAP file.")
+    add_arguments(parser)
+    args, _ros_args = parser.parse_known_args(argv)
+    return run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
