@@ -1,0 +1,204 @@
+"""ROS 2 shell around the tracking law: state + trajectory in, stamped commands out, diagnostics.
+
+Modes (reported on /diagnostics):
+  waiting        no valid trajectory yet          -> safe command
+  tracking       u = u* - R_d K_PD (x - x*)
+  holding_final  after the trajectory's end       -> PD about the final planned state, u* = 0
+  invalid_state  the state message is not valid   -> safe command, stamped with the message's time
+  stale          no state for stale_timeout_s     -> safe command (stamped with the last state's time)
+The safe command is zero thrust and deploy acceleration `safe_deploy_accel` (0: constant deploy rate).
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+
+from tsr_msgs_py import topics
+from tsr_msgs_py.params import ParamSpec, check_choices, declare_parameters
+from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, Trajectory, ValidationError,
+                               make_diagnostic_array, make_diagnostic_status, stamp_to_seconds)
+from tsr_plant import model, scenario
+
+from .control_law import CONSTANT_GAINS, MODES, SCHEDULED_GAINS, SCHEDULES, Gains, TrackingController
+
+_S, _C = SCHEDULED_GAINS, CONSTANT_GAINS
+PARAMS = [
+    ParamSpec("mode", "coordinated", "coordinated (decoupled attitude) or traditional (separate loops)",
+              choices=MODES),
+    ParamSpec("gain_schedule", "scheduled", "theta gains: scheduled with m* l, or constant", choices=SCHEDULES),
+    ParamSpec("k_pl", _S.k_pl, "tether length P gain [1/s^2]", (0.0, 1e3)),
+    ParamSpec("k_dl", _S.k_dl, "tether length D gain [1/s]", (0.0, 1e3)),
+    ParamSpec("k_pth_scheduled", _S.k_pth, "theta P gain per unit m* l (omega^2) [1/s^2]", (0.0, 1e3)),
+    ParamSpec("k_dth_scheduled", _S.k_dth, "theta D gain per unit m* l (2 zeta omega) [1/s]", (0.0, 1e3)),
+    ParamSpec("k_pth_constant", _C.k_pth, "theta P gain, constant schedule [N/rad]", (0.0, 1e6)),
+    ParamSpec("k_dth_constant", _C.k_dth, "theta D gain, constant schedule [N s/rad]", (0.0, 1e6)),
+    ParamSpec("k_pph", _S.k_pph, "attitude P gain [N/rad]", (0.0, 1e3)),
+    ParamSpec("k_dph", _S.k_dph, "attitude D gain [N s/rad]", (0.0, 1e3)),
+    ParamSpec("m_B", model.Params.m_B, "robot mass used by schedule and decoupling [kg]", (1e-3, 1e4)),
+    ParamSpec("mu", model.Params.mu, "tether line density used by schedule and decoupling [kg/m]", (0.0, 1.0)),
+    ParamSpec("d", model.Params.d, "|CB| [m]", (1e-3, 10.0)),
+    ParamSpec("d_M", model.Params.d_M, "attitude thruster arm [m]", (1e-3, 10.0)),
+    ParamSpec("deploy_accel_min", scenario.PLANT_LIMITS.deploy_accel_min, "saturation [m/s^2]", (-100.0, 100.0)),
+    ParamSpec("deploy_accel_max", scenario.PLANT_LIMITS.deploy_accel_max, "saturation [m/s^2]", (-100.0, 100.0)),
+    ParamSpec("thrust_max", scenario.PLANT_LIMITS.thrust_max, "saturation |F| [N]", (1e-6, 1e3)),
+    ParamSpec("safe_deploy_accel", 0.0, "deploy acceleration of the safe command [m/s^2]", (-1.0, 1.0)),
+    ParamSpec("stale_timeout_s", 2.0, "wall time without a state before it counts as stale [s]", (1e-3, 3600.0)),
+    ParamSpec("diagnostics_period_s", 5.0, "simulated time between periodic diagnostics [s]", (1e-3, 1e6)),
+]
+
+
+def controller_from_values(v: dict) -> TrackingController:
+    reason = check_choices(PARAMS, v)
+    if reason:
+        raise ValueError(reason)
+    suffix = "scheduled" if v["gain_schedule"] == "scheduled" else "constant"
+    gains = Gains(k_pl=v["k_pl"], k_dl=v["k_dl"], k_pth=v[f"k_pth_{suffix}"], k_dth=v[f"k_dth_{suffix}"],
+                  k_pph=v["k_pph"], k_dph=v["k_dph"])
+    params = model.Params().replace(m_B=v["m_B"], mu=v["mu"], d=v["d"], d_M=v["d_M"])
+    limits = scenario.InputLimits(v["deploy_accel_min"], v["deploy_accel_max"], v["thrust_max"])
+    return TrackingController(gains, v["gain_schedule"], v["mode"], params, limits)
+
+
+class ControllerNode(Node):
+    def __init__(self, name: str = "controller", **kwargs):
+        super().__init__(name, **kwargs)
+        self._values = declare_parameters(self, PARAMS)
+        self.law = controller_from_values(self._values)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import JointTrajectory
+
+        self.cmd_pub = self.create_publisher(JointState, topics.COMMAND, topics.COMMAND_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, topics.STATE, self._on_state, topics.STATE_QOS)
+        self.create_subscription(JointTrajectory, topics.TRAJECTORY, self._on_trajectory, topics.TRAJECTORY_QOS)
+        self.create_timer(0.5, self._check_stale)
+        self.trajectory: Trajectory | None = None
+        self.mode = "waiting"
+        self.last_state_t: float | None = None
+        self._last_state_wall = None
+        self._last_diag_t = -1e300
+        self.commands = 0
+        self.saturated = np.zeros(4, dtype=int)
+        self.last_error = np.zeros(6)
+        self.last_problem = ""
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        proposed = dict(self._values)
+        proposed.update({p.name: p.value for p in params})
+        try:
+            law = controller_from_values(proposed)
+        except (ValueError, model.ModelError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._values, self.law = proposed, law
+        return SetParametersResult(successful=True)
+
+    def safe_command(self) -> np.ndarray:
+        return np.array([self._values["safe_deploy_accel"], 0.0, 0.0, 0.0])
+
+    def _on_trajectory(self, msg) -> None:
+        try:
+            self.trajectory = Trajectory.from_msg(msg)
+        except ValidationError as exc:
+            self.last_problem = f"trajectory rejected: {exc}"
+            self.get_logger().error(self.last_problem)
+            self._diagnose(DIAG_ERROR, self.last_problem, force=True)
+            return
+        self.get_logger().info(f"trajectory received: {len(msg.points)} points, {self.trajectory.duration:.1f} s, "
+                               f"starting at t={self.trajectory.start_time:.3f} s")
+
+    def _set_mode(self, mode: str, level: int, message: str) -> None:
+        if mode != self.mode:
+            self.mode = mode
+            (self.get_logger().info if level == DIAG_OK else self.get_logger().warning)(f"mode {mode}: {message}")
+            self._diagnose(level, message, force=True)
+
+    def _on_state(self, msg) -> None:
+        self._last_state_wall = time.monotonic()
+        try:
+            state = State.from_msg(msg)
+        except ValidationError as exc:
+            t = stamp_to_seconds(msg.header.stamp)
+            self.last_problem = f"invalid state: {exc}"
+            self._set_mode("invalid_state", DIAG_ERROR, self.last_problem)
+            self._diagnose(DIAG_ERROR, self.last_problem, force=True)
+            self._publish(t, self.safe_command())
+            return
+        self.last_state_t = state.t
+        traj = self.trajectory
+        if traj is None:
+            self._set_mode("waiting", DIAG_WARN, "no trajectory yet: safe command")
+            self._publish(state.t, self.safe_command())
+            return
+        tau = state.t - traj.start_time
+        if tau > traj.t[-1]:
+            self._set_mode("holding_final", DIAG_OK, "trajectory ended: holding the final planned state")
+            x_ref, u_ref = traj.x[-1], np.array([0.0, 0.0, 0.0, 0.0])
+        else:
+            self._set_mode("tracking", DIAG_OK, "tracking the trajectory")
+            x_ref, u_ref = traj.sample(tau)
+        out = self.law.command(state.x, x_ref, u_ref)
+        self.saturated += out.saturated
+        self.last_error = out.error
+        self._publish(state.t, out.u)
+        self._diagnose(DIAG_OK if not out.saturated.any() else DIAG_WARN, self.mode)
+
+    def _publish(self, t: float, u: np.ndarray) -> None:
+        self.commands += 1
+        self.cmd_pub.publish(Command(max(t, 0.0), u).to_msg())
+
+    def _check_stale(self) -> None:
+        if self._last_state_wall is None or self.mode in ("stale", "waiting"):
+            return
+        if time.monotonic() - self._last_state_wall > self._values["stale_timeout_s"]:
+            self._set_mode("stale", DIAG_WARN, f"no state for {self._values['stale_timeout_s']} s: safe command")
+            self._publish(self.last_state_t or 0.0, self.safe_command())
+
+    def _diagnose(self, level: int, message: str, force: bool = False) -> None:
+        t = self.last_state_t or 0.0
+        if not force and t - self._last_diag_t < self._values["diagnostics_period_s"]:
+            return
+        self._last_diag_t = t
+        e = self.last_error
+        values = {"mode": self.mode, "sim_time_s": t, "commands": self.commands,
+                  "error_l_m": float(e[0]), "error_theta_rad": float(e[2]), "error_phi_rad": float(e[4]),
+                  "gain_schedule": self.law.schedule, "controller_mode": self.law.mode}
+        for name, n in zip(model.INPUT_NAMES, self.saturated):
+            values[f"saturated_steps_{name}"] = int(n)
+        if self.last_problem:
+            values["last_problem"] = self.last_problem
+        self.diag_pub.publish(make_diagnostic_array(t, [make_diagnostic_status("tsr_controller", level, message,
+                                                                               values)]))
+
+
+def main(argv=None) -> int:
+    rclpy.init(args=sys.argv if argv is None else argv)
+    try:
+        node = ControllerNode()
+    except (ValueError, model.ModelError) as exc:
+        print(f"controller_node: refused parameters: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
