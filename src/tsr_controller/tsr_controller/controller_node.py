@@ -80,7 +80,7 @@ class ControllerNode(Node):
         self.create_subscription(JointTrajectory, topics.TRAJECTORY, self._on_trajectory, topics.TRAJECTORY_QOS)
         self.create_timer(0.5, self._check_stale)
         self.trajectory: Trajectory | None = None
-        self.mode = "waiting"
+        self.mode = "starting"  # until the first state
         self.last_state_t: float | None = None
         self._last_state_wall = None
         self._last_diag_t = -1e300
@@ -116,7 +116,10 @@ class ControllerNode(Node):
     def _set_mode(self, mode: str, level: int, message: str) -> None:
         if mode != self.mode:
             self.mode = mode
-            (self.get_logger().info if level == DIAG_OK else self.get_logger().warning)(f"mode {mode}: {message}")
+            if level == DIAG_OK:
+                self.get_logger().info(f"mode {mode}: {message}")
+            else:
+                self.get_logger().warning(f"mode {mode}: {message}")
             self._diagnose(level, message, force=True)
 
     def _on_state(self, msg) -> None:
@@ -154,7 +157,7 @@ class ControllerNode(Node):
         self.cmd_pub.publish(Command(max(t, 0.0), u).to_msg())
 
     def _check_stale(self) -> None:
-        if self._last_state_wall is None or self.mode in ("stale", "waiting"):
+        if self._last_state_wall is None or self.mode in ("stale", "waiting", "starting"):
             return
         if time.monotonic() - self._last_state_wall > self._values["stale_timeout_s"]:
             self._set_mode("stale", DIAG_WARN, f"no state for {self._values['stale_timeout_s']} s: safe command")
