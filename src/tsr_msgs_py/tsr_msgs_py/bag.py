@@ -491,13 +491,42 @@ def serialize(msg) -> bytes:
             return False
 
     lo, hi = 4, len(data)  # ok(hi) holds
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if ok(mid):
-            hi = mid
-        else:
-            lo = mid + 1
+    if not ok(hi - 1):
+        return data
+    with _quiet_stderr():  # failed tries print "sequence size exceeds remaining buffer"
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if ok(mid):
+                hi = mid
+            else:
+                lo = mid + 1
     return data[:hi]
+
+
+_STDERR_LOCK = threading.Lock()
+
+
+class _quiet_stderr:
+    """Silence C-level writes to fd 2 for a moment."""
+
+    def __enter__(self):
+        _STDERR_LOCK.acquire()
+        try:
+            sys.stderr.flush()
+            self._saved = os.dup(2)
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 2)
+            os.close(devnull)
+        except OSError:
+            self._saved = None
+        return self
+
+    def __exit__(self, *exc):
+        if self._saved is not None:
+            os.dup2(self._saved, 2)
+            os.close(self._saved)
+        _STDERR_LOCK.release()
+        return False
 
 
 def read_decoded(path, topics: Iterable[str] | None = None) -> Iterator[tuple[BagMessage, object]]:

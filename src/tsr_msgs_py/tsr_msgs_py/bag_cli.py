@@ -36,7 +36,7 @@ def _qos_from_recorded(profiles: list[dict]):
 
 def play(path, rate: float = 1.0, topics=None, clock: bool = False, clock_hz: float = 40.0,
          wait_for_subscribers: bool = False, wait_timeout: float = 10.0, node_name: str = "tsr_bag_player",
-         stop=None, log=print) -> dict:
+         stop=None, log=print, context=None) -> dict:
     """Republish the raw messages of a bag with their original timing / rate (rate 0: no waiting).
 
     Needs rclpy to be initialized. Returns per-topic counts of published messages.
@@ -61,7 +61,7 @@ def play(path, rate: float = 1.0, topics=None, clock: bool = False, clock_hz: fl
         raise BagError(f"play: nothing to play in {path}")
     from .bag import message_class
 
-    node = rclpy.create_node(node_name)
+    node = rclpy.create_node(node_name, context=context)
     pubs = {}
     try:
         for t in selected:
@@ -76,9 +76,10 @@ def play(path, rate: float = 1.0, topics=None, clock: bool = False, clock_hz: fl
                 durability=DurabilityPolicy.VOLATILE))
         if wait_for_subscribers:
             deadline = time.monotonic() + wait_timeout
-            while time.monotonic() < deadline and not all(p.get_subscription_count() > 0 for p in pubs.values()):
+            waited = dict(pubs, **({CLOCK_TOPIC: clock_pub} if clock_pub is not None else {}))
+            while time.monotonic() < deadline and not all(p.get_subscription_count() > 0 for p in waited.values()):
                 time.sleep(0.01)
-            lacking = [t for t, p in pubs.items() if p.get_subscription_count() == 0]
+            lacking = [t for t, p in waited.items() if p.get_subscription_count() == 0]
             if lacking:
                 log(f"tsr-bag play: no subscriber after {wait_timeout} s on {lacking}; playing anyway")
 

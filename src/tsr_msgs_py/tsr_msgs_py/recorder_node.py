@@ -153,6 +153,19 @@ class BagRecorder(Node):
         return super().destroy_node()
 
 
+def drain(executor, rec: BagRecorder, quiet_s: float = 0.1, max_s: float = 2.0) -> None:
+    """Take what is still queued: spin until no new message for `quiet_s` (at most `max_s`)."""
+    deadline = time.monotonic() + max_s
+    last_n, last_change = rec.writer.message_count, time.monotonic()
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+        n = rec.writer.message_count
+        if n != last_n:
+            last_n, last_change = n, time.monotonic()
+        elif time.monotonic() - last_change >= quiet_s:
+            return
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", "-o", default=None, help="output .mcap file (default: tsr_<time>.mcap)")
     parser.add_argument("--topics", nargs="+", default=None,
@@ -197,6 +210,7 @@ def run(args) -> int:
         executor.add_node(rec)
         while not stop:
             executor.spin_once(timeout_sec=0.1)
+        drain(executor, rec)
         rec.close()
         counts = rec.counts()
         print(f"stopped by {signal.Signals(stop[0]).name}: {sum(counts.values())} messages written to {rec.path}",
