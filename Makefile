@@ -28,8 +28,8 @@ test: install
 	$(VPY) -m pytest -q tests
 
 demo: install
-	mkdir -p build
-	$(VENV)/bin/tsr-demo
+	mkdir -p build/demo
+	$(VENV)/bin/tsr-sil --scenario chapter --deviation --bag build/demo/chapter_closed_loop.mcap
 
 bench: install
 	$(VPY) bench/run.py
