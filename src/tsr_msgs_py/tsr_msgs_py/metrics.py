@@ -38,6 +38,15 @@ def fuel(t: np.ndarray, u: np.ndarray) -> dict[str, float]:
     return out
 
 
+def trajectory_fuel(trajectory) -> dict[str, float]:
+    """Fuel of a plan's u* alone: integral |F| dt per thruster (trapezoid on its samples), total, J."""
+    t, u = trajectory.t, trajectory.u
+    out = {name: float(np.trapezoid(np.abs(u[:, i + 1]), t)) for i, name in enumerate(THRUSTERS)}
+    out["total"] = sum(out[n] for n in THRUSTERS)
+    out["J"] = float(np.trapezoid(0.5 * np.sum(u[:, 1:] ** 2, axis=1), t))
+    return out
+
+
 def saturation_percent(u: np.ndarray, lower=PLANT_LOWER, upper=PLANT_UPPER, tol=1e-12) -> dict[str, float]:
     """Share of control periods [%] at which each input sat on a plant limit."""
     names = ("l_ddot0", *THRUSTERS)
@@ -76,6 +85,7 @@ def summary(t, x, u, d: float, trajectory=None, capture_xz=CAPTURE_POINT_XZ_M, s
             out[f"max_error_{name}"] = float(np.max(np.abs(e[:, i])))
             out[f"rms_error_{name}"] = float(np.sqrt(np.mean(e[:, i] ** 2)))
             out[f"final_error_{name}"] = float(e[-1, i])
+        out["plan_fuel"] = trajectory_fuel(trajectory)
         ref_end = trajectory.x[-1]
         c_ref = np.array([ref_end[0] * math.cos(ref_end[2]), -ref_end[0] * math.sin(ref_end[2])])
         out["final_error_C_to_plan_end_m"] = float(np.linalg.norm(c[-1] - c_ref))

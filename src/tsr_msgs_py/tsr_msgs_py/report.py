@@ -1,0 +1,273 @@
+"""`tsr-report BAG [--out DIR] [--json]`: run metrics and the chapter's figures from a bag alone.
+
+Metrics use tsr_msgs_py.metrics (the definitions of `tsr-sil`'s summary). Inputs taken from the bag:
+- states: /tsr/state (views.State), sorted by stamp;
+- inputs: /tsr/plant/applied_command (what the plant applied, as tsr-sil uses) when recorded, else
+  /tsr/command; held (zero-order) from its stamp to the next state: u_k = last input with stamp <= t_k;
+- trajectory: the last /tsr/trajectory (as tsr-sil), sampled at t - start_time.
+Figures (PNG, headless matplotlib), after the chapter's Figs. 5.3-5.6:
+  fig_5_3_path.png      path of C and B in the orbital x-z plane, planned path of C, capture point
+  fig_5_4_controls.png  deploy acceleration, F_Bx, F_Bz, F_M against time, plan and plant limits
+  fig_5_5_fuel.png      cumulative fuel integral |F| dt per thruster and total
+  fig_5_6_states.png    l, theta, phi against the desired states, and their errors
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics
+from . import topics as T
+from .bag import BagError, BagReader, decode
+
+DEFAULT_D_M = 0.3  # C to robot centre B [m] (model.Params default)
+THRUSTER_NAMES = metrics.THRUSTERS  # ("F_Bx", "F_Bz", "F_M")
+INPUT_LABELS = ("deploy acceleration $\\ddot l_0$ [m/s$^2$]", "$F_{Bx}$ [N]", "$F_{Bz}$ [N]", "$F_M$ [N]")
+FIGURES = ("fig_5_3_path.png", "fig_5_4_controls.png", "fig_5_5_fuel.png", "fig_5_6_states.png")
+
+
+# --- pure functions on arrays (reusable by tsr-sil) --------------------------------------------
+def hold_inputs(t: np.ndarray, t_u: np.ndarray, u: np.ndarray, fill: float = 0.0) -> np.ndarray:
+    """Zero-order hold: for each time t_k the last input with stamp <= t_k, (N, 4); `fill` before the first."""
+    t, t_u, u = np.asarray(t, float), np.asarray(t_u, float), np.asarray(u, float).reshape(-1, 4)
+    out = np.full((t.size, 4), float(fill))
+    if t_u.size == 0:
+        return out
+    order = np.argsort(t_u, kind="stable")
+    t_u, u = t_u[order], u[order]
+    idx = np.searchsorted(t_u, t + 1e-12, side="right") - 1  # 1e-12: equal stamps after float rounding
+    ok = idx >= 0
+    out[ok] = u[idx[ok]]
+    return out
+
+
+def desired_states(t: np.ndarray, trajectory) -> np.ndarray:
+    """x*(t) (N, 6) of a views.Trajectory sampled at t - trajectory.start_time."""
+    return np.array([trajectory.sample(float(tk) - trajectory.start_time)[0] for tk in np.asarray(t, float)])
+
+
+def cumulative_fuel(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Running integral of |F| per thruster (N, 3) [N s], u[k] held over [t_k, t_k+1); starts at 0."""
+    t, u = np.asarray(t, float), np.asarray(u, float)
+    dt = np.diff(t)
+    inc = np.abs(u[: dt.size, 1:4]) * dt[:, None]
+    return np.vstack([np.zeros((1, 3)), np.cumsum(inc, axis=0)])
+
+
+def run_metrics(t, x, u, trajectory=None, d: float = DEFAULT_D_M, capture_xz=metrics.CAPTURE_POINT_XZ_M) -> dict:
+    """Final distances of C and B to the capture point, max/RMS tracking errors of l, theta, phi, fuel per
+    thruster and total, J = integral (sum F^2)/2 dt, saturation [%] vs plant limits: metrics.summary."""
+    return metrics.summary(t, x, u, d, trajectory, capture_xz)
+
+
+# --- from a bag --------------------------------------------------------------------------------
+@dataclasses.dataclass
+class Run:
+    t: np.ndarray  # state times [s] (N,)
+    x: np.ndarray  # states (N, 6)
+    t_u: np.ndarray  # input stamps [s] (M,)
+    u_raw: np.ndarray  # inputs (M, 4) as recorded
+    u: np.ndarray  # inputs held at the state times (N, 4)
+    input_topic: str
+    trajectory: object | None
+    counts: dict
+    truncated: bool
+
+
+def load_run(path, input_topic: str | None = None) -> Run:
+    """States, inputs and the (last) trajectory of a bag; raises BagError if it has no states."""
+    from .views import Command, State, Trajectory, ValidationError
+
+    reader = BagReader(path)
+    applied = getattr(T, "APPLIED_COMMAND", None)
+    states: list = []
+    inputs: dict[str, list] = {T.COMMAND: [], **({applied: []} if applied else {})}
+    traj = None
+    counts: dict[str, int] = {}
+    wanted = [T.STATE, T.TRAJECTORY, *inputs]
+    for m in reader.messages(wanted):
+        counts[m.topic] = counts.get(m.topic, 0) + 1
+        try:
+            msg = decode(m)
+            if m.topic == T.STATE:
+                s = State.from_msg(msg)
+                states.append(np.concatenate([[s.t], s.x]))
+            elif m.topic == T.TRAJECTORY:
+                traj = Trajectory.from_msg(msg)
+            else:
+                c = Command.from_msg(msg)
+                inputs[m.topic].append(np.concatenate([[c.t], c.u]))
+        except ValidationError as exc:
+            raise BagError(f"{path}: invalid message on {m.topic} at log time {m.log_time_ns} ns: {exc}") from None
+    if len(states) < 2:
+        raise BagError(f"{path}: needs at least 2 messages on {T.STATE}, found {len(states)}")
+    if input_topic is None:
+        input_topic = applied if applied and inputs[applied] else T.COMMAND
+    elif input_topic not in inputs:
+        raise BagError(f"input topic must be one of {sorted(inputs)}, got {input_topic}")
+    st = np.array(sorted(states, key=lambda r: r[0]))
+    ins = np.array(sorted(inputs[input_topic], key=lambda r: r[0])).reshape(-1, 5)
+    u = hold_inputs(st[:, 0], ins[:, 0], ins[:, 1:])
+    return Run(st[:, 0], st[:, 1:], ins[:, 0], ins[:, 1:], u, input_topic, traj, counts, reader.truncated)
+
+
+def report(path, d: float = DEFAULT_D_M, input_topic: str | None = None) -> tuple[dict, Run]:
+    run = load_run(path, input_topic)
+    out = run_metrics(run.t, run.x, run.u, run.trajectory, d)
+    out.update({"bag": str(path), "input_topic": run.input_topic, "input_count": int(run.t_u.size),
+                "state_count": int(run.t.size), "has_trajectory": run.trajectory is not None,
+                "bag_truncated": run.truncated, "d_m": d,
+                "limits": {"deploy_accel_mps2": [float(metrics.PLANT_LOWER[0]), float(metrics.PLANT_UPPER[0])],
+                           "thrust_max_N": float(metrics.PLANT_UPPER[1])}})
+    return out, run
+
+
+# --- figures -----------------------------------------------------------------------------------
+def make_figures(run: Run, out_dir, d: float = DEFAULT_D_M, capture_xz=metrics.CAPTURE_POINT_XZ_M) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t, x, u = run.t, run.x, run.u
+    ref = desired_states(t, run.trajectory) if run.trajectory is not None else None
+    paths = []
+
+    def save(fig, name):
+        fig.tight_layout()
+        p = out_dir / name
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+
+    # Fig. 5.3: path in the orbital x-z plane
+    c, b = metrics.points_c_b(x, d)
+    fig, ax = plt.subplots(figsize=(6.4, 5.6))
+    if ref is not None:
+        tr = run.trajectory
+        ts = np.linspace(tr.t[0], tr.t[-1], 400)
+        xs = np.array([tr.sample(float(tk))[0] for tk in ts])
+        cs, _ = metrics.points_c_b(xs, d)
+        ax.plot(cs[:, 0], cs[:, 1], "--", color="0.5", lw=1.5, label="planned C")
+    ax.plot(c[:, 0], c[:, 1], color="C0", lw=1.8, label="tether end C")
+    ax.plot(b[:, 0], b[:, 1], color="C1", lw=1.0, alpha=0.8, label="robot centre B")
+    ax.plot([0], [0], "ks", ms=6, label="platform P (origin)")
+    ax.plot([capture_xz[0]], [capture_xz[1]], "r*", ms=14, label="capture point")
+    ax.plot([c[-1, 0]], [c[-1, 1]], "o", color="C0", ms=5)
+    ax.set_xlabel("x, along-track [m]")
+    ax.set_ylabel("z, towards Earth [m]")
+    ax.set_title("Robot path in the orbital x-z plane")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    save(fig, FIGURES[0])
+
+    # Fig. 5.4: control profiles
+    fig, axes = plt.subplots(4, 1, figsize=(7.5, 8.5), sharex=True)
+    lo, hi = metrics.PLANT_LOWER, metrics.PLANT_UPPER
+    for i, ax in enumerate(axes):
+        ax.step(t, u[:, i], where="post", color="C0", lw=1.2, label=f"applied ({run.input_topic})")
+        if run.trajectory is not None:
+            us = np.array([run.trajectory.sample(float(tk) - run.trajectory.start_time)[1] for tk in t])
+            ax.plot(t, us[:, i], "--", color="0.4", lw=1.0, label="planned u*")
+        for lim in (lo[i], hi[i]):
+            ax.axhline(lim, color="r", ls=":", lw=1.0)
+        ax.set_ylabel(INPUT_LABELS[i], fontsize=9)
+        ax.grid(True, alpha=0.3)
+    axes[0].plot([], [], "r:", label="plant limits")
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("time t [s]")
+    axes[0].set_title("Control profiles")
+    save(fig, FIGURES[1])
+
+    # Fig. 5.5: cumulative fuel
+    cf = cumulative_fuel(t, u)
+    fig, ax = plt.subplots(figsize=(7.0, 4.5))
+    for i, name in enumerate(THRUSTER_NAMES):
+        ax.plot(t, cf[:, i], lw=1.5, label=f"{name}: {cf[-1, i]:.3g} N s")
+    ax.plot(t, cf.sum(axis=1), "k--", lw=1.2, label=f"total: {cf[-1].sum():.3g} N s")
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel(r"cumulative fuel $\int |F|\,dt$ [N s]")
+    ax.set_title("Fuel per thruster")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    save(fig, FIGURES[2])
+
+    # Fig. 5.6: states vs desired, errors
+    fig, axes = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
+    spec = ((0, "tether length l", "[m]", 1.0), (2, r"tether angle $\theta$", "[deg]", 180 / math.pi),
+            (4, r"attitude $\varphi$", "[deg]", 180 / math.pi))
+    for row, (i, name, unit, k) in enumerate(spec):
+        ax = axes[row, 0]
+        ax.plot(t, k * x[:, i], color="C0", lw=1.5, label="actual")
+        if ref is not None:
+            ax.plot(t, k * ref[:, i], "--", color="0.3", lw=1.2, label="desired")
+        ax.set_ylabel(f"{name} {unit}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        ax = axes[row, 1]
+        if ref is not None:
+            ax.plot(t, k * (x[:, i] - ref[:, i]), color="C3", lw=1.2)
+        else:
+            ax.text(0.5, 0.5, "no trajectory in bag", ha="center", va="center", transform=ax.transAxes)
+        ax.set_ylabel(f"error {unit}")
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].set_title("States and desired states")
+    axes[0, 1].set_title("Tracking errors (actual - desired)")
+    axes[-1, 0].set_xlabel("time t [s]")
+    axes[-1, 1].set_xlabel("time t [s]")
+    save(fig, FIGURES[3])
+    return paths
+
+
+def format_summary(s: dict) -> str:
+    f = s["fuel"]
+    lines = [f"bag: {s['bag']} ({s['state_count']} states, {s['input_count']} inputs from {s['input_topic']})",
+             f"sim time: {s['sim_time_s']:.3f} s over {s['steps']} steps",
+             f"final distance to capture point: C {s['final_error_C_m']:.4g} m, B {s['final_error_B_m']:.4g} m"]
+    if s["has_trajectory"]:
+        lines.append("tracking errors (max / RMS): " + ", ".join(
+            f"{n} {s[f'max_error_{n}']:.3g} / {s[f'rms_error_{n}']:.3g} {'m' if n == 'l' else 'rad'}"
+            for n in ("l", "theta", "phi")))
+    lines.append("fuel [N s]: " + ", ".join(f"{n} {f[n]:.4g}" for n in THRUSTER_NAMES)
+                 + f", total {f['total']:.4g}; J = {f['J']:.4g} N^2 s")
+    lines.append("saturation [% of steps]: " + ", ".join(f"{k} {v:.1f}" for k, v in s["saturation_percent"].items()))
+    if s.get("figures"):
+        lines.append("figures: " + ", ".join(s["figures"]))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="tsr-report", description="Metrics and the chapter's figures from a TSR bag.")
+    p.add_argument("bag")
+    p.add_argument("--out", "-o", default=None, help="directory for summary.json and figures (default: BAG_report/)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--d", type=float, default=DEFAULT_D_M, help="distance C to robot centre B [m]")
+    p.add_argument("--input-topic", default=None, help="inputs to integrate (default: applied command if recorded)")
+    p.add_argument("--no-figures", action="store_true")
+    args = p.parse_args(argv)
+    try:
+        summary, run = report(args.bag, args.d, args.input_topic)
+    except BagError as exc:
+        print(f"tsr-report: {exc}", file=sys.stderr)
+        return 1
+    bag_path = Path(args.bag)
+    out_dir = Path(args.out) if args.out else bag_path.with_name(bag_path.stem + "_report")
+    if not args.no_figures:
+        summary["figures"] = [str(pth) for pth in make_figures(run, out_dir, args.d)]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    print(json.dumps(summary, indent=2, default=float) if args.json else format_summary(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
