@@ -1,0 +1,51 @@
+"""The closed loop, launch-free: planner, plant and controller in one process."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from tsr_controller import sil
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+def run(*argv):
+    return sil.run(sil.build_parser().parse_args(["--json", *argv]))
+
+
+@pytest.fixture(scope="module")
+def closed_loop():
+    return run("--deviation")
+
+
+def test_closed_loop_from_the_chapter_deviations_converges(closed_loop):
+    s = closed_loop
+    assert s["final_error_C_m"] < 0.5
+    assert s["final_error_B_m"] < 0.5 + 0.3
+    assert s["max_error_l"] == pytest.approx(0.1, rel=0.05)  # the initial deviation
+    assert s["max_error_theta"] >= math.radians(5) * 0.95
+    assert abs(s["final_error_l"]) < 0.01 * 0.1 and abs(s["final_error_theta"]) < 0.01 * math.radians(5)
+    assert s["settling_time_s"] < 0.5 * s["tf_s"]
+    assert s["plan"]["status"] == "success"
+    assert s["steps"] == round(s["tf_s"] * 10)
+    json.dumps(s)  # the summary is plain JSON
+
+
+def test_two_in_process_runs_give_identical_summaries(closed_loop):
+    again = run("--deviation")
+    for key in ("final_error_C_m", "final_error_B_m", "fuel", "saturation_percent", "max_error_theta",
+                "rms_error_phi", "final_state"):
+        assert again[key] == closed_loop[key], key
+
+
+def test_plan_flown_open_loop_on_its_own_model_ends_near_the_capture_point():
+    s = run("--controller", "open-loop")
+    assert s["final_error_C_m"] < 5.0  # 10 Hz zero-order hold of u*, no feedback at all
+    assert s["final_error_C_to_plan_end_m"] == pytest.approx(s["final_error_C_m"], abs=1e-3)
+
+
+def test_saturating_gains_are_handled(tmp_path):
+    s = run("--deviation", "--rate", "5")
+    assert s["final_error_C_m"] < 0.5
+    assert all(0.0 <= v <= 100.0 for v in s["saturation_percent"].values())
