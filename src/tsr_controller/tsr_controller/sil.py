@@ -27,6 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--scenario", default="chapter", choices=["chapter"], help="scenario (section 5.3)")
     p.add_argument("--deviation", action="store_true", help="chapter's initial deviations: +0.1 m, +5 deg")
+    p.add_argument("--deviation-length", type=float, default=0.1, help="initial length deviation with --deviation [m]")
+    p.add_argument("--deviation-angle", type=float, default=5.0, help="initial theta deviation with --deviation [deg]")
     p.add_argument("--model", default="coupled", choices=MODELS, help="model the planner transcribes")
     p.add_argument("--plant-model", default="coupled", choices=MODELS, help="model the plant integrates")
     p.add_argument("--controller", default="coordinated", choices=["coordinated", "traditional", "open-loop",
@@ -121,6 +123,7 @@ def summarize(mon: Monitor, d: float, wall_s: float, args) -> dict:
 
 def plant_values(args, tf: float) -> dict:
     return {"model_variant": args.plant_model, "control_period_s": 1.0 / args.rate, "apply_deviation": args.deviation,
+            "deviation_length_m": float(args.deviation_length), "deviation_angle_deg": float(args.deviation_angle),
             "end_time_s": tf, "autostart": False, "lockstep_timeout_s": 2.0}
 
 

@@ -162,6 +162,21 @@ def make_figures(run: Run, out_dir, d: float = DEFAULT_D_M, capture_xz=metrics.C
     ax.plot([0], [0], "ks", ms=6, label="platform P (origin)")
     ax.plot([capture_xz[0]], [capture_xz[1]], "r*", ms=14, label="capture point")
     ax.plot([c[-1, 0]], [c[-1, 1]], "o", color="C0", ms=5)
+    # inset: the final approach, where B's offset from C (d) is visible
+    span = max(4.0 * float(np.linalg.norm(c[-1] - np.asarray(capture_xz))), 4.0 * d, 1.0)
+    ins = ax.inset_axes([0.08, 0.08, 0.38, 0.38])
+    ins.plot(c[:, 0], c[:, 1], color="C0", lw=1.8)
+    ins.plot(b[:, 0], b[:, 1], color="C1", lw=1.0)
+    if ref is not None:
+        ins.plot(cs[:, 0], cs[:, 1], "--", color="0.5", lw=1.2)
+    ins.plot([capture_xz[0]], [capture_xz[1]], "r*", ms=12)
+    ins.set_xlim(capture_xz[0] - span, capture_xz[0] + span)
+    ins.set_ylim(capture_xz[1] - span, capture_xz[1] + span)
+    ins.set_aspect("equal")
+    ins.tick_params(labelsize=7)
+    ins.ticklabel_format(useOffset=False)
+    ins.set_title(f"final approach (+/-{span:.3g} m)", fontsize=8)
+    ins.grid(True, alpha=0.3)
     ax.set_xlabel("x, along-track [m]")
     ax.set_ylabel("z, towards Earth [m]")
     ax.set_title("Robot path in the orbital x-z plane")
@@ -173,8 +188,9 @@ def make_figures(run: Run, out_dir, d: float = DEFAULT_D_M, capture_xz=metrics.C
     # Fig. 5.4: control profiles
     fig, axes = plt.subplots(4, 1, figsize=(7.5, 8.5), sharex=True)
     lo, hi = metrics.PLANT_LOWER, metrics.PLANT_UPPER
+    kind = "commanded" if run.input_topic == T.COMMAND else "applied"
     for i, ax in enumerate(axes):
-        ax.step(t, u[:, i], where="post", color="C0", lw=1.2, label=f"applied ({run.input_topic})")
+        ax.step(t, u[:, i], where="post", color="C0", lw=1.2, label=f"{kind} ({run.input_topic})")
         if run.trajectory is not None:
             us = np.array([run.trajectory.sample(float(tk) - run.trajectory.start_time)[1] for tk in t])
             ax.plot(t, us[:, i], "--", color="0.4", lw=1.0, label="planned u*")
@@ -215,7 +231,12 @@ def make_figures(run: Run, out_dir, d: float = DEFAULT_D_M, capture_xz=metrics.C
         ax.legend(loc="best", fontsize=8)
         ax = axes[row, 1]
         if ref is not None:
-            ax.plot(t, k * (x[:, i] - ref[:, i]), color="C3", lw=1.2)
+            err = k * (x[:, i] - ref[:, i])
+            ax.plot(t, err, color="C3", lw=1.2)
+            ax.axhline(0.0, color="0.5", lw=0.8)
+            m = float(np.max(np.abs(err))) * 1.25 or 1e-9
+            ax.set_ylim(-m, m)  # symmetric about zero, no offset notation
+            ax.ticklabel_format(axis="y", useOffset=False)
         else:
             ax.text(0.5, 0.5, "no trajectory in bag", ha="center", va="center", transform=ax.transAxes)
         ax.set_ylabel(f"error {unit}")
