@@ -1,0 +1,141 @@
+"""tsr-report on a synthetic bag whose metrics are known in closed form."""
+import os
+import tempfile
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", str(200 + os.getpid() % 30))
+os.environ.setdefault("ROS_LOG_DIR", os.path.join(tempfile.gettempdir(), f"tsr_bag_test_log_{os.getpid()}"))
+
+import json  # noqa: E402
+import math  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import tsr_msgs_py  # noqa: E402
+from tsr_msgs_py import bag, report, views  # noqa: E402
+from tsr_msgs_py import topics as T  # noqa: E402
+
+SRC_DIR = str(Path(tsr_msgs_py.__file__).resolve().parent.parent)
+JS = "sensor_msgs/msg/JointState"
+
+# Fake run: a straight-line plan from l = 1 m, theta = 0 to the capture point (l_f = 1000 sqrt 2,
+# theta_f = 45 deg) over TF s, starting at sim time T0; states follow it with constant offsets.
+T0, TF, DT = 2.0, 10.0, 0.1
+L_F, TH_F = 1000.0 * math.sqrt(2.0), math.pi / 4
+OFFSET = np.array([0.05, 0.0, 0.002, 0.0, -0.004, 0.0])  # dl, -, dtheta, -, dphi, -
+# inputs: deploy 0.05 (inside), F_Bx 0.1, F_Bz -0.2 (on the limit) first half / 0 second half, F_M 0.25 (over)
+N = int(round(TF / DT)) + 1
+
+
+def plan():
+    t = np.linspace(0.0, TF, 11)
+    vl, vth = (L_F - 1.0) / TF, TH_F / TF
+    x = np.column_stack([1.0 + vl * t, np.full_like(t, vl), vth * t, np.full_like(t, vth), 0 * t, 0 * t])
+    xdot = np.column_stack([x[:, 1], 0 * t, x[:, 3], 0 * t, 0 * t, 0 * t])  # linear: Hermite is exact
+    u = np.tile([0.0, 0.05, -0.05, 0.0], (t.size, 1))
+    return views.Trajectory(t, x, u, xdot, {"model": "synthetic"}, start_time=T0)
+
+
+def inputs(k):
+    return np.array([0.05, 0.1, -0.2 if k < N // 2 else 0.0, 0.25])
+
+
+def write_fake_bag(path, input_topic=T.COMMAND):
+    traj = plan()
+    with bag.BagWriter(path) as w:
+        w.add_topic(T.TRAJECTORY, "trajectory_msgs/msg/JointTrajectory", T.TRAJECTORY_QOS)
+        w.write(T.TRAJECTORY, None, bag.serialize(traj.to_msg()), int(1e9))
+        for k in range(N):
+            t = T0 + k * DT
+            x = traj.sample(t - T0)[0] + OFFSET
+            ns = int(round(t * 1e9)) + int(2e9)
+            w.write(T.STATE, JS, bag.serialize(views.State(t, x).to_msg()), ns)
+            w.write(input_topic, JS, bag.serialize(views.Command(t, inputs(k)).to_msg()), ns + 1000)
+    return traj
+
+
+def expected():
+    dl, dth, dph = OFFSET[0], OFFSET[2], OFFSET[4]
+    l, th = L_F + dl, TH_F + dth
+    c = np.array([l * math.cos(th), -l * math.sin(th)])
+    cap = np.array([1000.0, -1000.0])
+    b = c + 0.3 * np.array([math.cos(dph), -math.sin(dph)])
+    span = TF  # N - 1 intervals of DT; u_k held over [t_k, t_k+1)
+    half = (N // 2) * DT  # F_Bz = -0.2 on the first N//2 intervals
+    return {
+        "C": float(np.linalg.norm(c - cap)),
+        "C_closed": math.sqrt(l**2 + L_F**2 - 2 * l * L_F * math.cos(dth)),
+        "B": float(np.linalg.norm(b - cap)),
+        "fuel": {"F_Bx": 0.1 * span, "F_Bz": 0.2 * half, "F_M": 0.25 * span},
+        "J": 0.5 * (0.1**2 + 0.25**2) * span + 0.5 * 0.2**2 * half,
+        "sat": {"l_ddot0": 0.0, "F_Bx": 0.0, "F_Bz": 100.0 * (N // 2) / N, "F_M": 100.0},
+    }
+
+
+def test_pure_helpers():
+    u = report.hold_inputs(np.array([0.0, 0.5, 1.0, 1.5]), np.array([1.0, 0.0]), np.array([[1, 1, 1, 1], [2, 2, 2, 2]]))
+    assert u[:, 0].tolist() == [2, 2, 1, 1]  # sorted by stamp, held until the next one
+    assert report.hold_inputs(np.array([0.0]), np.array([1.0]), np.ones((1, 4)))[0].tolist() == [0, 0, 0, 0]
+    cf = report.cumulative_fuel(np.array([0.0, 1.0, 3.0]), np.array([[0, 1, -2, 0], [0, -1, 0, 0.5], [9, 9, 9, 9]]))
+    assert cf.tolist() == [[0, 0, 0], [1, 2, 0], [3, 2, 1]]
+
+
+def test_metrics_from_fake_bag_match_closed_form(tmp_path):
+    path = tmp_path / "fake.mcap"
+    write_fake_bag(path)
+    s, run = report.report(path)
+    e = expected()
+    assert run.input_topic == T.COMMAND and s["state_count"] == N
+    assert e["C"] == pytest.approx(e["C_closed"], rel=1e-9)
+    assert s["final_error_C_m"] == pytest.approx(e["C"], rel=1e-6)
+    assert s["final_error_B_m"] == pytest.approx(e["B"], rel=1e-6)
+    for name, i in (("l", 0), ("theta", 2), ("phi", 4)):
+        assert s[f"max_error_{name}"] == pytest.approx(abs(OFFSET[i]), abs=1e-7)
+        assert s[f"rms_error_{name}"] == pytest.approx(abs(OFFSET[i]), abs=1e-7)
+    for name, v in e["fuel"].items():
+        assert s["fuel"][name] == pytest.approx(v, rel=1e-9), name
+    assert s["fuel"]["total"] == pytest.approx(sum(e["fuel"].values()), rel=1e-9)
+    assert s["fuel"]["J"] == pytest.approx(e["J"], rel=1e-9)
+    for name, v in e["sat"].items():
+        assert s["saturation_percent"][name] == pytest.approx(v), name
+    cf = report.cumulative_fuel(run.t, run.u)
+    assert cf[-1].tolist() == pytest.approx([s["fuel"][n] for n in report.THRUSTER_NAMES])
+
+
+def test_applied_command_preferred_when_recorded(tmp_path):
+    path = tmp_path / "applied.mcap"
+    write_fake_bag(path, input_topic=T.APPLIED_COMMAND)
+    s, run = report.report(path)
+    assert run.input_topic == T.APPLIED_COMMAND and s["fuel"]["F_M"] == pytest.approx(0.25 * TF)
+
+
+def test_cli_writes_figures_and_json(tmp_path):
+    path = tmp_path / "fake.mcap"
+    write_fake_bag(path)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([SRC_DIR] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    out = tmp_path / "rep"
+    r = subprocess.run([sys.executable, "-m", "tsr_msgs_py.report", str(path), "--out", str(out), "--json"],
+                       env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["final_error_C_m"] == pytest.approx(expected()["C"], rel=1e-6)
+    assert json.loads((out / "summary.json").read_text())["fuel"] == s["fuel"]
+    for name in report.FIGURES:
+        png = out / name
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000, name
+    r = subprocess.run([sys.executable, "-m", "tsr_msgs_py.report", str(tmp_path / "none.mcap")], env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "no such file" in r.stderr
+
+
+def test_bag_without_states_is_a_clear_error(tmp_path):
+    path = tmp_path / "empty.mcap"
+    with bag.BagWriter(path) as w:
+        w.add_topic(T.STATE, JS, T.STATE_QOS)
+    with pytest.raises(bag.BagError, match="at least 2 messages on /tsr/state"):
+        report.report(path)
