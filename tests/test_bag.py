@@ -233,7 +233,7 @@ def test_recorder_in_process_graph_matches_published(ctx, tmp_path):
         p_clock = pub_node.create_publisher(Clock, T.CLOCK, T.CLOCK_QOS)
         p_diag = pub_node.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.DIAGNOSTICS_QOS)
         pubs = [p_state, p_cmd, p_clock, p_diag]
-        assert spin_until(ex, lambda: all(p.get_subscription_count() > 0 for p in pubs))
+        assert spin_until(ex, lambda: all(p.get_subscription_count() > 0 for p in pubs) and rec.ready())
         for s, c, k in zip(states, commands, clocks):  # lockstep-like burst, no spinning in between
             p_clock.publish(k)
             p_state.publish(s.to_msg())

@@ -135,6 +135,13 @@ class BagRecorder(Node):
         """Messages written per topic so far."""
         return self.writer.counts()
 
+    def ready(self) -> bool:
+        """Every recorded topic that has publishers in the graph is matched by our subscription."""
+        for topic, sub in self._subs.items():
+            if sub is not None and self.count_publishers(topic) > 0 and sub.get_publisher_count() == 0:
+                return False
+        return True
+
     @property
     def recorded_topics(self) -> list[str]:
         return [t for t, s in self._subs.items() if s is not None]
