@@ -39,7 +39,31 @@ def test_every_executable_resolves_like_ros2_run(package, executable):
 
 CLI_EXECUTABLES = [("tsr_msgs_py", "tsr_bag"), ("tsr_planner", "tsr_plan"), ("tsr_controller", "tsr_sil"),
                    ("tsr_controller", "tsr_reproduce")]
-CLI_EXECUTABLES = [c for c in CLI_EXECUTABLES if c in ()]  # grows as the tools land
+CLI_EXECUTABLES = [c for c in CLI_EXECUTABLES if c != ("tsr_planner", "tsr_plan")]  # TODO(lead): planner lands
+NODE_EXECUTABLES = [("tsr_plant", "plant_node", "plant"), ("tsr_controller", "controller_node", "controller"),
+                    ("tsr_msgs_py", "recorder_node", "tsr_bag_recorder")]
+
+
+@pytest.mark.parametrize("package, executable, node_name", NODE_EXECUTABLES)
+def test_node_executables_join_the_graph_and_stop_on_sigint(ros_context, tmp_path, package, executable, node_name):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from conftest import spin_until
+
+    extra = ["--out", str(tmp_path / "rec.mcap")] if executable == "recorder_node" else []
+    proc = subprocess.Popen([str(ros2_run_path(package, executable)), *extra], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+    probe = rclpy.create_node("probe", context=ros_context)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(probe)
+    try:
+        found = spin_until(ex, lambda: node_name in probe.get_node_names() or proc.poll() is not None, 30)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+        ex.shutdown()
+    assert found and proc.returncode == 0, out
 
 
 @pytest.mark.parametrize("package, executable", CLI_EXECUTABLES)

@@ -231,8 +231,9 @@ def run(args) -> dict:
             _spin_until(executor, lambda: controller.trajectory is not None, 30, "the controller's trajectory")
         _spin_until(executor, lambda: runner.count_publishers(topics.STATE) >= 1
                     and runner.count_publishers(topics.COMMAND) >= 1, 30, "plant and controller")
-        if recorder is not None:
-            _spin_until(executor, lambda: recorder.ready() if hasattr(recorder, "ready") else True, 10, "recorder")
+        subscribers = 2 + (recorder is not None)  # controller, monitor, recorder
+        _spin_until(executor, lambda: runner.count_subscribers(topics.STATE) >= subscribers
+                    and runner.count_subscribers(topics.COMMAND) >= 1 + subscribers - 2, 30, "state subscribers")
         _progress(f"closed loop to t_f = {tf:.1f} s at {args.rate:g} Hz ({args.plant_model} plant, "
                   f"{args.controller} control)", quiet)
         t1 = time.monotonic()
@@ -261,6 +262,8 @@ def run(args) -> dict:
         return out
     finally:
         if recorder is not None:
+            from tsr_msgs_py.recorder_node import drain
+            drain(executor, recorder)
             recorder.close()
         for child in children:
             if child.poll() is None:
