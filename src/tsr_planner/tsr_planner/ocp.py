@@ -36,15 +36,14 @@ from tsr_plant import model as tsr_model
 from tsr_plant import scenario
 
 from . import lgr
+from .transcription import INPUT_SCALE, STATE_SCALE, TF_SCALE, Transcription
 
 N_X, N_U = 6, 4
-# typical magnitudes: l ~ 1e3 m, l_dot ~ 10 m/s, theta ~ 1 rad, theta_dot ~ 1e-2 rad/s, phi ~ 1e-2 rad, phi_dot ~ 1e-3 rad/s
-STATE_SCALE = np.array([1e3, 10.0, 1.0, 1e-2, 1e-2, 1e-3])
-INPUT_SCALE = np.array([0.1, 0.1, 0.1, 0.1])
-TF_SCALE = 100.0  # s
+# typical magnitudes: l ~ 1e3 m, l_dot ~ 10 m/s, theta ~ 1 rad, theta_dot ~ 1e-2 rad/s, phi, phi_dot ~ 1e-2
+# variable scaling (STATE_SCALE, INPUT_SCALE, TF_SCALE) lives in transcription.py
 
 # Chapter scenario default final time [s]; the choice is documented in README.md ("Final time").
-DEFAULT_TF_S = 260.0
+DEFAULT_TF_S = 230.0
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _IPOPT_REASONS = {
@@ -169,17 +168,18 @@ class PlannerConfig:
     tf_s: float = DEFAULT_TF_S  # fixed tf, or the initial guess when free
     tf_min_s: float = 50.0  # free-tf bounds
     tf_max_s: float = 1000.0
-    time_weight: float = 0.0  # free tf: cost per second of flight [N^2]
+    time_weight: float = 0.05  # free tf: cost per second of flight [N^2 s / s]
     # deploy-acceleration regularization: eps * int (l_ddot0 - ref)^2 dt, eps in N^2 s^4/m^2
-    deploy_reg_weight: float = 1e-4
+    deploy_reg_weight: float = 0.1
     deploy_reg_ref: float = 0.0
     # mesh
-    mesh_intervals: int = 8
+    mesh_intervals: int = 12
     mesh_degree: int = 5
+    mesh_grading: float = 2.0  # initial boundaries at (k / K)^grading * tf: finer near t = 0, where l is short
     degree_min: int = 3
     degree_max: int = 10
-    mesh_tolerance: float = 1e-6  # max relative state error per interval
-    max_refinements: int = 6
+    mesh_tolerance: float = 1e-5  # max relative state error per interval
+    max_refinements: int = 10
     max_intervals: int = 120
     # solver
     ipopt_tol: float = 1e-8
@@ -196,7 +196,7 @@ class PlannerConfig:
         object.__setattr__(self, "xf", _state("xf (final state)", self.xf))
         for name in ("deploy_accel_min", "deploy_accel_max", "thrust_max", "phi_min", "phi_max",
                      "min_tether_length_m", "tf_s", "tf_min_s", "tf_max_s", "time_weight", "deploy_reg_weight",
-                     "deploy_reg_ref", "mesh_tolerance", "ipopt_tol", "max_wall_time_s", "cost_scale"):
+                     "deploy_reg_ref", "mesh_grading", "mesh_tolerance", "ipopt_tol", "max_wall_time_s", "cost_scale"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         for name in ("mesh_intervals", "mesh_degree", "degree_min", "degree_max", "max_refinements",
                      "max_intervals", "max_iter"):
@@ -228,6 +228,8 @@ class PlannerConfig:
         if not 1 <= self.mesh_intervals <= self.max_intervals:
             raise PlannerConfigError(f"mesh_intervals={self.mesh_intervals} must be in [1, max_intervals="
                                      f"{self.max_intervals}]")
+        if not 0.2 <= self.mesh_grading <= 5.0:
+            raise PlannerConfigError(f"mesh_grading={self.mesh_grading} must be in [0.2, 5]")
         if self.mesh_tolerance <= 0 or self.ipopt_tol <= 0 or self.max_wall_time_s <= 0 or self.cost_scale <= 0:
             raise PlannerConfigError("mesh_tolerance, ipopt_tol, max_wall_time_s and cost_scale must be > 0")
         if self.max_refinements < 0 or self.max_iter < 1:
@@ -264,7 +266,8 @@ class PlannerConfig:
         return np.array([np.inf, np.inf, np.inf, np.inf, self.phi_max, np.inf])
 
     def initial_mesh(self) -> Mesh:
-        return Mesh.uniform(self.mesh_intervals, self.mesh_degree)
+        b = (np.arange(self.mesh_intervals + 1) / self.mesh_intervals) ** self.mesh_grading
+        return Mesh(tuple(np.diff(b)), tuple([self.mesh_degree] * self.mesh_intervals))
 
     def solver_key(self) -> tuple:
         """Settings baked into a built solver (everything else is a runtime input)."""
@@ -442,102 +445,16 @@ def refine_mesh(mesh: Mesh, errors: np.ndarray, tol: float, degree_min: int, deg
 
 
 # ------------------------------------------------------------------------------ NLP transcription
-class Transcription:
-    """The LGR NLP of one mesh, variant and tf mode, built once. Decision vector (scaled):
-    z = [vec(X~) (6 x (Nc+1), node-major), vec(U~) (4 x Nc), tf~ (free tf only)];
-    parameters: [model p (6), tf fixed, time weight, deploy reg weight, deploy reg ref, 1/cost_scale]."""
+def nlp_parameters(cfg: PlannerConfig, tf_fixed: float) -> np.ndarray:
+    """NLP parameter vector (see transcription.py)."""
+    time_weight = cfg.time_weight if cfg.free_tf else 0.0
+    return np.concatenate([cfg.params.vector(), [tf_fixed, time_weight, cfg.deploy_reg_weight,
+                                                 cfg.deploy_reg_ref, 1.0 / cfg.cost_scale]])
 
-    N_PAR = 11
 
-    def __init__(self, mesh: Mesh, variant: str, free_tf: bool, solver_key: tuple):
-        self.mesh, self.variant, self.free_tf = mesh, variant, free_tf
-        self.f = tsr_model.dynamics(variant)
-        nc = mesh.n_collocation
-        self.n_nodes = nc + 1
-        self.nx_vars = N_X * self.n_nodes
-        self.nu_vars = N_U * nc
-        self.n_vars = self.nx_vars + self.nu_vars + (1 if free_tf else 0)
-        t0 = time.perf_counter()
-        z = ca.SX.sym("z", self.n_vars)
-        par = ca.SX.sym("par", self.N_PAR)
-        sx, su = ca.DM(STATE_SCALE), ca.DM(INPUT_SCALE)
-        Xs = ca.reshape(z[:self.nx_vars], N_X, self.n_nodes)
-        Us = ca.reshape(z[self.nx_vars:self.nx_vars + self.nu_vars], N_U, nc)
-        tf = z[-1] * TF_SCALE if free_tf else par[6]
-        X = Xs * ca.repmat(sx, 1, self.n_nodes)
-        U = Us * ca.repmat(su, 1, nc)
-        F = self.f(X[:, :nc], U, par[:6])  # dynamics at the collocation points
-        defects, cost_fuel, cost_reg = [], 0, 0
-        off = mesh.offsets
-        for k, n in enumerate(mesh.degrees):
-            h = tf * mesh.fractions[k]
-            d = ca.DM(lgr.radau_differentiation(n))
-            w = ca.DM(lgr.weights(n))
-            xk = Xs[:, off[k]:off[k] + n + 1]
-            fk = F[:, off[k]:off[k] + n] / ca.repmat(sx, 1, n)
-            defects.append(ca.mtimes(xk, d.T) - 0.5 * h * fk)
-            uk = U[:, off[k]:off[k] + n]
-            fuel = 0.5 * ca.sum1(uk[1:, :] ** 2)
-            reg = (uk[0, :] - par[9]) ** 2
-            cost_fuel += 0.5 * h * ca.mtimes(fuel, w)
-            cost_reg += 0.5 * h * ca.mtimes(reg, w)
-        g = ca.vec(ca.horzcat(*defects))
-        obj = (cost_fuel + par[8] * cost_reg + par[7] * tf) * par[10]
-        self.cost_terms = ca.Function("cost_terms", [z, par], [cost_fuel, cost_reg, tf])
-        nlp = {"x": z, "p": par, "f": obj, "g": g}
-        tol, max_iter, max_wall = solver_key
-        base = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
-                "ipopt.acceptable_tol": max(1e-6, 100 * tol), "ipopt.acceptable_iter": 10,
-                "ipopt.max_iter": max_iter, "ipopt.max_wall_time": max_wall, "ipopt.mu_strategy": "adaptive",
-                "ipopt.linear_solver": "mumps", "ipopt.constr_viol_tol": 1e-8, "error_on_fail": False,
-                "ipopt.nlp_scaling_method": "gradient-based"}
-        self.solver_cold = ca.nlpsol("lgr_cold", "ipopt", nlp, base)
-        warm = dict(base, **{"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
-                             "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
-                             "ipopt.mu_init": 1e-5})
-        self._warm_opts = (nlp, warm)
-        self._solver_warm = None
-        self.build_time_s = time.perf_counter() - t0
-
-    @property
-    def solver_warm(self):
-        if self._solver_warm is None:
-            nlp, opts = self._warm_opts
-            self._solver_warm = ca.nlpsol("lgr_warm", "ipopt", nlp, opts)
-        return self._solver_warm
-
-    # --- packing
-    def pack(self, X: np.ndarray, U: np.ndarray, tf: float) -> np.ndarray:
-        z = [(X / STATE_SCALE).reshape(-1), (U / INPUT_SCALE).reshape(-1)]
-        if self.free_tf:
-            z.append([tf / TF_SCALE])
-        return np.concatenate(z)
-
-    def unpack(self, z: np.ndarray, tf_fixed: float):
-        z = np.asarray(z, dtype=float).reshape(-1)
-        X = z[:self.nx_vars].reshape(self.n_nodes, N_X) * STATE_SCALE
-        U = z[self.nx_vars:self.nx_vars + self.nu_vars].reshape(-1, N_U) * INPUT_SCALE
-        tf = z[-1] * TF_SCALE if self.free_tf else tf_fixed
-        return X, U, float(tf)
-
-    def bounds(self, cfg: PlannerConfig, x0: np.ndarray, xf: np.ndarray):
-        xl = np.tile(cfg.state_lower, (self.n_nodes, 1))
-        xu = np.tile(cfg.state_upper, (self.n_nodes, 1))
-        xl[0] = xu[0] = x0
-        xl[-1] = xu[-1] = xf
-        nc = self.mesh.n_collocation
-        ul, uu = np.tile(cfg.input_lower, (nc, 1)), np.tile(cfg.input_upper, (nc, 1))
-        lb = [(xl / STATE_SCALE).reshape(-1), (ul / INPUT_SCALE).reshape(-1)]
-        ub = [(xu / STATE_SCALE).reshape(-1), (uu / INPUT_SCALE).reshape(-1)]
-        if self.free_tf:
-            lb.append([cfg.tf_min_s / TF_SCALE])
-            ub.append([cfg.tf_max_s / TF_SCALE])
-        return np.concatenate(lb), np.concatenate(ub)
-
-    @staticmethod
-    def parameters(cfg: PlannerConfig, tf_fixed: float) -> np.ndarray:
-        return np.concatenate([cfg.params.vector(), [tf_fixed, cfg.time_weight, cfg.deploy_reg_weight,
-                                                     cfg.deploy_reg_ref, 1.0 / cfg.cost_scale]])
+def nlp_bounds(tr: Transcription, cfg: PlannerConfig, x0, xf):
+    return tr.bounds(cfg.state_lower, cfg.state_upper, cfg.input_lower, cfg.input_upper, x0, xf,
+                     (cfg.tf_min_s, cfg.tf_max_s) if tr.free_tf else None)
 
 
 class _SolverCache:
@@ -717,8 +634,8 @@ class Planner:
         prev_sol, prev_warm = (warm.solution, warm.warm_data) if warm_ok else (None, None)
         for it in range(cfg.max_refinements + 1):
             tr = SOLVER_CACHE.get(mesh, cfg.model, cfg.free_tf, cfg.solver_key())
-            lbx, ubx = tr.bounds(cfg, x0, xf)
-            par = tr.parameters(cfg, tf_fixed)
+            lbx, ubx = nlp_bounds(tr, cfg, x0, xf)
+            par = nlp_parameters(cfg, tf_fixed)
             args = {"lbx": lbx, "ubx": ubx, "lbg": 0.0, "ubg": 0.0, "p": par}
             use_warm_solver = False
             tf_guess = tf_fixed if not cfg.free_tf else (prev_sol.tf - t_offset if prev_sol is not None and it == 0
@@ -739,7 +656,7 @@ class Planner:
                 tn = mesh.node_fractions() * tf_guess
                 Xg, Ug = initial_guess(cfg, x0, xf, tf_guess, tn)
                 args["x0"] = np.clip(tr.pack(Xg, Ug[:-1], tf_guess), lbx, ubx)
-            solver = tr.solver_warm if use_warm_solver else tr.solver_cold
+            solver = tr.solver(warm=use_warm_solver)
             out = solver(**args)
             stats = solver.stats()
             iterations += int(stats.get("iter_count", 0))

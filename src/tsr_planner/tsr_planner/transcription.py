@@ -1,0 +1,241 @@
+"""LGR transcription of the approach OCP as a casadi/IPOPT NLP with structure-exploiting derivatives.
+
+Decision vector (scaled, node-major):
+    z = [x~_0, u~_0, x~_1, u~_1, ..., x~_{Nc-1}, u~_{Nc-1}, x~_Nc, (tf~)]
+with x = STATE_SCALE * x~, u = INPUT_SCALE * u~, tf = TF_SCALE * tf~; x~_Nc is the final (non-collocated) point.
+Constraints (scaled defects), one block of 6 per collocation point i of interval k:
+    g_i = sum_j D_k[i, j] x~_j - c_i phi(x~_i, u~_i),   c_i = tf * fraction_k / 2,   phi = f(x, u; p) / STATE_SCALE
+Objective: (sum_i c_i w_i q(u_i) + time_weight * tf) / cost_scale, q = 1/2 (F_Bx^2 + F_Bz^2 + F_M^2)
+    + eps (l_ddot0 - ref)^2, with the LGR weights w_i.
+Parameters: [model p (6), tf (fixed mode), time_weight, eps, ref, 1/cost_scale].
+
+Why not let casadi differentiate the whole NLP: with SX that costs ~1 s per 300-node mesh at construction (and every
+refinement step creates a new mesh). Here the derivatives are per-node SX functions (built once per model variant),
+mapped over the nodes, and assembled into the sparse Jacobian / Hessian by a constant assembly matrix, so building
+an NLP costs only index bookkeeping. `reference_nlp` builds the plain SX NLP; the tests check both agree.
+"""
+from __future__ import annotations
+
+import functools
+import time
+
+import casadi as ca
+import numpy as np
+
+from tsr_plant import model as tsr_model
+
+from . import lgr
+
+N_X, N_U, N_W = 6, 4, 10
+STATE_SCALE = np.array([1e3, 10.0, 1.0, 1e-2, 1e-2, 1e-2])
+INPUT_SCALE = np.array([0.1, 0.1, 0.1, 0.1])
+TF_SCALE = 100.0
+N_PAR = 11  # model p (6), tf, time weight, eps, ref, 1/cost_scale
+
+
+@functools.lru_cache(maxsize=None)
+def node_functions(variant: str):
+    """Per-node SX functions of scaled (x~, u~): values and first/second derivatives, with their sparsity."""
+    f = tsr_model.dynamics(variant)
+    xs, us, p = ca.SX.sym("xs", N_X), ca.SX.sym("us", N_U), ca.SX.sym("p", 6)
+    lam, a, eps, ref = ca.SX.sym("lam", N_X), ca.SX.sym("a"), ca.SX.sym("eps"), ca.SX.sym("ref")
+    w = ca.vertcat(xs, us)
+    x, u = xs * ca.DM(STATE_SCALE), us * ca.DM(INPUT_SCALE)
+    phi = f(x, u, p) / ca.DM(STATE_SCALE)
+    q = 0.5 * ca.sumsqr(u[1:]) + eps * (u[0] - ref) ** 2
+    jphi = ca.jacobian(phi, w)
+    gq = ca.gradient(q, w)
+    lag = a * q - ca.dot(lam, phi)
+    hess = ca.triu(ca.hessian(lag, w)[0])
+    vt = a * gq - ca.mtimes(jphi.T, lam)  # d/dw of the Lagrangian term per unit c
+    jsp, hsp = jphi.sparsity(), hess.sparsity()
+    first = ca.Function("node_first", [xs, us, p, eps, ref], [phi, jphi.nz[:], q, gq[N_X:]])
+    second = ca.Function("node_second", [xs, us, p, lam, a, eps, ref], [hess.nz[:], vt])
+    return first, second, jsp, hsp
+
+
+def _coo_sparsity(nrow, ncol, rows, cols):
+    """Unique (row, col) pairs in casadi's column-major nonzero order, and each entry's nonzero index."""
+    rows, cols = np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)
+    keys = cols * nrow + rows
+    uniq, inv = np.unique(keys, return_inverse=True)
+    sp = ca.Sparsity.triplet(nrow, ncol, (uniq % nrow).tolist(), (uniq // nrow).tolist())
+    return sp, inv, uniq.size
+
+
+def _assembly(n_nz, nz_index, value_index, n_values):
+    """Constant sparse matrix A (n_nz x n_values): nonzeros = A @ values (sums repeated entries)."""
+    sp = ca.Sparsity.triplet(n_nz, n_values, np.asarray(nz_index).tolist(), np.asarray(value_index).tolist())
+    return ca.DM(sp, 1.0)
+
+
+class Transcription:
+    """The LGR NLP of one mesh, model variant and tf mode; IPOPT solvers are created on first use and kept."""
+
+    def __init__(self, mesh, variant: str, free_tf: bool, solver_key: tuple):
+        t0 = time.perf_counter()
+        self.mesh, self.variant, self.free_tf, self.solver_key = mesh, variant, free_tf, solver_key
+        self.f = tsr_model.dynamics(variant)
+        nc = mesh.n_collocation
+        self.nc, self.n_nodes = nc, nc + 1
+        self.n_vars = N_W * nc + N_X + (1 if free_tf else 0)
+        self.n_con = N_X * nc
+        n, ng = self.n_vars, self.n_con
+        itf = n - 1
+
+        # per collocation point: interval fraction and LGR weight; D as triplets (point i, support node j, value)
+        frac = np.empty(nc)
+        wts = np.empty(nc)
+        d_i, d_j, d_v = [], [], []
+        for k, deg in enumerate(mesh.degrees):
+            o = mesh.offsets[k]
+            frac[o:o + deg] = mesh.fractions[k]
+            wts[o:o + deg] = lgr.weights(deg)
+            dk = lgr.radau_differentiation(deg)
+            ii, jj = np.nonzero(np.abs(dk) > 0)
+            d_i.append(o + ii)
+            d_j.append(o + jj)
+            d_v.append(dk[ii, jj])
+        d_i, d_j, d_v = np.concatenate(d_i), np.concatenate(d_j), np.concatenate(d_v)
+        self.interval_fraction, self.weights = frac, wts
+        x_index = np.concatenate([N_W * np.arange(nc), [N_W * nc]])  # first variable of each state node
+
+        first, second, jsp, hsp = node_functions(variant)
+        first_map, second_map = first.map(nc), second.map(nc)
+        jr, jc = np.array(jsp.get_triplet()[0]), np.array(jsp.get_triplet()[1])
+        hr, hc = np.array(hsp.get_triplet()[0]), np.array(hsp.get_triplet()[1])
+        nj, nh = jr.size, hr.size
+
+        z = ca.MX.sym("z", n)
+        par = ca.MX.sym("par", N_PAR)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
+        W = ca.reshape(z[:N_W * nc], N_W, nc)
+        XS, US = W[:N_X, :], W[N_X:, :]
+        x_nodes = ca.horzcat(XS, z[N_W * nc:N_W * nc + N_X])  # 6 x (nc + 1)
+        tf = z[itf] * TF_SCALE if free_tf else par[6]
+        half_frac = ca.DM(0.5 * frac).T  # 1 x nc
+        c = tf * half_frac  # c_i = tf * fraction / 2
+        cw = c * ca.DM(wts).T  # quadrature factor of the objective
+        phi, jphi, q, gq = first_map(XS, US, par[:6], par[8], par[9])
+
+        # defects: linear D part as a constant sparse matrix on the state nodes, nonlinear part per node
+        d_mat = ca.DM(ca.Sparsity.triplet(self.n_nodes, nc, d_j.tolist(), d_i.tolist()), d_v)
+        g = ca.vec(ca.mtimes(x_nodes, d_mat) - phi * ca.repmat(c, N_X, 1))
+        obj = (ca.mtimes(q, cw.T) + par[7] * tf) * par[10]
+
+        # constraint Jacobian: triplets (row, col) with a constant or a variable value
+        rows, cols, consts = [], [], []
+        for r in range(N_X):  # D part: row 6 i + r, column of state r at node j
+            rows.append(N_X * d_i + r)
+            cols.append(x_index[d_j] + r)
+            consts.append(d_v)
+        n_const = sum(a.size for a in consts)
+        node = np.repeat(np.arange(nc), nj)
+        rows.append(N_X * node + np.tile(jr, nc))
+        cols.append(N_W * node + np.tile(jc, nc))
+        if free_tf:
+            rows.append(np.arange(ng))
+            cols.append(np.full(ng, itf))
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        jac_sp, jac_inv, jac_nnz = _coo_sparsity(ng, n, rows, cols)
+        const_nz = np.zeros(jac_nnz)
+        np.add.at(const_nz, jac_inv[:n_const], np.concatenate(consts))
+        var_values = [ca.vec(jphi * ca.repmat(-c, nj, 1))]
+        if free_tf:
+            var_values.append(ca.vec(phi * ca.repmat(-TF_SCALE * half_frac, N_X, 1)))
+        n_var = rows.size - n_const
+        a_jac = _assembly(jac_nnz, jac_inv[n_const:], np.arange(n_var), n_var)
+        jac_nz = ca.DM(const_nz) + ca.mtimes(a_jac, ca.vertcat(*var_values))
+        jac = ca.MX(jac_sp, jac_nz)
+
+        # objective gradient (dense)
+        grad_parts = [ca.vec(ca.vertcat(ca.DM.zeros(N_X, nc), gq * ca.repmat(cw, N_U, 1))), ca.DM.zeros(N_X, 1)]
+        if free_tf:
+            grad_parts.append(TF_SCALE * (ca.mtimes(q, (half_frac * ca.DM(wts).T).T) + par[7]))
+        grad = ca.vertcat(*grad_parts) * par[10]
+
+        # Lagrangian Hessian (upper triangle): node blocks, plus the tf column when tf is free
+        lam_nodes = ca.reshape(lam_g, N_X, nc)
+        a_obj = lam_f * par[10] * ca.DM(wts).T  # objective multiplier times quadrature weight, per node
+        h_nodes, vt = second_map(XS, US, par[:6], lam_nodes, a_obj, par[8], par[9])
+        node_h = np.repeat(np.arange(nc), nh)
+        hrows = [N_W * node_h + np.tile(hr, nc)]
+        hcols = [N_W * node_h + np.tile(hc, nc)]
+        h_values = [ca.vec(h_nodes * ca.repmat(c, nh, 1))]
+        if free_tf:
+            # d2L / dtf~ dw_i = TF_SCALE fraction/2 (a w_i grad q - Jphi^T lam_i)  (vt already has a = lam_f w /cs)
+            hrows.append(np.arange(N_W * nc))
+            hcols.append(np.full(N_W * nc, itf))
+            h_values.append(ca.vec(vt * ca.repmat(TF_SCALE * half_frac, N_W, 1)))
+        hrows, hcols = np.concatenate(hrows), np.concatenate(hcols)
+        hess_sp, hess_inv, hess_nnz = _coo_sparsity(n, n, hrows, hcols)
+        a_hess = _assembly(hess_nnz, hess_inv, np.arange(hrows.size), hrows.size)
+        hess = ca.MX(hess_sp, ca.mtimes(a_hess, ca.vertcat(*h_values)))
+
+        self.nlp = {"x": z, "p": par, "f": obj, "g": g}
+        self.fn_grad_f = ca.Function("nlp_grad_f", [z, par], [obj, grad], ["x", "p"], ["f", "grad"])
+        self.fn_jac_g = ca.Function("nlp_jac_g", [z, par], [g, jac], ["x", "p"], ["g", "jac"])
+        self.fn_hess_l = ca.Function("nlp_hess_l", [z, par, lam_f, lam_g], [hess],
+                                     ["x", "p", "lam_f", "lam_g"], ["hess"])
+        fuel = ca.mtimes(0.5 * ca.sum1((US[1:, :] * ca.DM(INPUT_SCALE[1:])) ** 2), cw.T)
+        reg = ca.mtimes((US[0, :] * INPUT_SCALE[0] - par[9]) ** 2, cw.T)
+        self.cost_terms = ca.Function("cost_terms", [z, par], [fuel, reg, tf])
+        self._solvers = {}
+        self.build_time_s = time.perf_counter() - t0
+
+    def solver(self, warm: bool):
+        """IPOPT solver (cold or warm-start options), created once."""
+        if warm not in self._solvers:
+            tol, max_iter, max_wall = self.solver_key
+            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
+                    "ipopt.acceptable_tol": max(1e-6, 100 * tol), "ipopt.acceptable_iter": 10,
+                    "ipopt.max_iter": max_iter, "ipopt.max_wall_time": max_wall,
+                    "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
+                    "ipopt.constr_viol_tol": 1e-8, "error_on_fail": False, "calc_lam_p": False,
+                    "no_nlp_grad": True, "grad_f": self.fn_grad_f, "jac_g": self.fn_jac_g,
+                    "hess_lag": self.fn_hess_l}
+            if warm:
+                opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
+                             "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+                             "ipopt.mu_init": 1e-5})
+            t0 = time.perf_counter()
+            self._solvers[warm] = ca.nlpsol("lgr_warm" if warm else "lgr_cold", "ipopt", self.nlp, opts)
+            self.build_time_s += time.perf_counter() - t0
+        return self._solvers[warm]
+
+    # --- packing between physical arrays and the scaled decision vector
+    def pack(self, X: np.ndarray, U: np.ndarray, tf: float) -> np.ndarray:
+        nc = self.nc
+        W = np.hstack([X[:nc] / STATE_SCALE, U / INPUT_SCALE]).reshape(-1)
+        parts = [W, X[nc] / STATE_SCALE]
+        if self.free_tf:
+            parts.append([tf / TF_SCALE])
+        return np.concatenate(parts)
+
+    def unpack(self, z, tf_fixed: float):
+        z = np.asarray(z, dtype=float).reshape(-1)
+        nc = self.nc
+        W = z[:N_W * nc].reshape(nc, N_W)
+        X = np.vstack([W[:, :N_X], z[N_W * nc:N_W * nc + N_X]]) * STATE_SCALE
+        U = W[:, N_X:] * INPUT_SCALE
+        tf = z[-1] * TF_SCALE if self.free_tf else tf_fixed
+        return X, U, float(tf)
+
+    def bounds(self, x_lower, x_upper, u_lower, u_upper, x0, xf, tf_bounds=None):
+        nc = self.nc
+        xl, xu = np.tile(x_lower, (nc + 1, 1)), np.tile(x_upper, (nc + 1, 1))
+        xl[0] = xu[0] = x0
+        xl[-1] = xu[-1] = xf
+        ul, uu = np.tile(u_lower, (nc, 1)), np.tile(u_upper, (nc, 1))
+        lb = self.pack(xl, ul, tf_bounds[0] if tf_bounds else 0.0)
+        ub = self.pack(xu, uu, tf_bounds[1] if tf_bounds else 0.0)
+        return lb, ub
+
+
+def reference_nlp(tr: Transcription) -> dict:
+    """The same NLP written plainly in SX (casadi differentiates it); for checking the structured derivatives."""
+    z = ca.SX.sym("z", tr.n_vars)
+    par = ca.SX.sym("par", N_PAR)
+    f = ca.Function("nlp", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"], tr.nlp["g"]]).expand()
+    obj, g = f(z, par)
+    return {"x": z, "p": par, "f": obj, "g": g}
