@@ -25,13 +25,14 @@ from .bag import DEFAULT_CHUNK_SIZE, BagWriter, message_class, normalize_type
 ALL = "all"
 # Hidden from 'all' mode: ROS housekeeping, not run data.
 EXCLUDED_IN_ALL = ("/rosout", "/parameter_events")
-# Subscription depth: the recorder must never be the bottleneck of a lockstep run.
+# The recorder must never drop: keep-all history (a keep-last 1000 reader lost ~25% of a
+# 5,000-message cross-process burst in bench/bench_bag.py; keep-all lost none).
 RECORD_DEPTH = 1000
 
 
 def _recording_qos(offered: QoSProfile) -> QoSProfile:
-    """Same reliability and durability as offered, deep keep-last history."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(RECORD_DEPTH, int(offered.depth)),
+    """Same reliability and durability as offered, keep-all history."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=max(RECORD_DEPTH, int(offered.depth)),
                       reliability=offered.reliability, durability=offered.durability)
 
 
