@@ -405,3 +405,34 @@ def test_cli_errors_are_clear(tmp_path):
     _bag_to_play(tmp_path / "p.mcap")
     r = run_cli("play", str(tmp_path / "p.mcap"), "--topics", "/nope")
     assert r.returncode == 1 and "topics not in" in r.stderr
+
+
+def test_all_mode_discovers_other_topics_with_their_offered_qos(ctx, tmp_path):
+    from std_msgs.msg import String
+
+    path = tmp_path / "all.mcap"
+    rec = BagRecorder("rec_all", path, "all", discovery_period=0.05, context=ctx)
+    node = rclpy.create_node("other_pub", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(rec)
+    ex.add_node(node)
+    try:
+        qos = rclpy.qos.QoSProfile(depth=7, durability=rclpy.qos.DurabilityPolicy.TRANSIENT_LOCAL)
+        pub = node.create_publisher(String, "/not_tsr/chatter", qos)
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
+        for k in range(5):
+            pub.publish(String(data=f"hello {k}"))
+        assert spin_until(ex, lambda: rec.counts().get("/not_tsr/chatter") == 5), rec.counts()
+        assert "/rosout" not in rec.recorded_topics
+    finally:
+        rec.close()
+        ex.shutdown()
+        rec.destroy_node()
+        node.destroy_node()
+    d = bag.info(path)
+    t = [x for x in d["topics"] if x["topic"] == "/not_tsr/chatter"][0]
+    assert t["type"] == "std_msgs/msg/String" and t["count"] == 5
+    offered = yaml.safe_load(t["offered_qos_profiles"])
+    # history / depth are not part of DDS discovery (the graph reports depth 0, as in rosbag2 bags)
+    assert offered[0]["durability"] == "transient_local" and offered[0]["reliability"] == "reliable"
+    assert [m.data for _, m in bag.read_decoded(path, ["/not_tsr/chatter"])] == [f"hello {k}" for k in range(5)]
