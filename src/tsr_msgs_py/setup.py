@@ -12,7 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
-        ("lib/" + PACKAGE, ["scripts/recorder_node", "scripts/tsr_bag"]),
+        ("lib/" + PACKAGE, ["scripts/recorder_node", "scripts/tsr_bag", "scripts/tsr_report"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -23,7 +23,8 @@ setup(
     entry_points={
         "console_scripts": [
             "recorder_node = tsr_msgs_py.recorder_node:main",
-            "tsr-bag = tsr_msgs_py.bag_cli:main"
+            "tsr-bag = tsr_msgs_py.bag_cli:main",
+            "tsr-report = tsr_msgs_py.report:main"
         ],
     },
 )
