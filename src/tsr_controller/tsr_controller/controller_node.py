@@ -46,6 +46,7 @@ PARAMS = [
     ParamSpec("deploy_accel_min", scenario.PLANT_LIMITS.deploy_accel_min, "saturation [m/s^2]", (-100.0, 100.0)),
     ParamSpec("deploy_accel_max", scenario.PLANT_LIMITS.deploy_accel_max, "saturation [m/s^2]", (-100.0, 100.0)),
     ParamSpec("thrust_max", scenario.PLANT_LIMITS.thrust_max, "saturation |F| [N]", (1e-6, 1e3)),
+    ParamSpec("control_period_s", 0.1, "period the command is held; u* is taken at its midpoint [s]", (0.0, 10.0)),
     ParamSpec("safe_deploy_accel", 0.0, "deploy acceleration of the safe command [m/s^2]", (-1.0, 1.0)),
     ParamSpec("stale_timeout_s", 2.0, "wall time without a state before it counts as stale [s]", (1e-3, 3600.0)),
     ParamSpec("diagnostics_period_s", 5.0, "simulated time between periodic diagnostics [s]", (1e-3, 1e6)),
@@ -145,7 +146,9 @@ class ControllerNode(Node):
             x_ref, u_ref = traj.x[-1], np.array([0.0, 0.0, 0.0, 0.0])
         else:
             self._set_mode("tracking", DIAG_OK, "tracking the trajectory")
-            x_ref, u_ref = traj.sample(tau)
+            x_ref, _ = traj.sample(tau)
+            # u* at the middle of the hold period: second-order accurate zero-order hold
+            _, u_ref = traj.sample(min(tau + 0.5 * self._values["control_period_s"], traj.t[-1]))
         out = self.law.command(state.x, x_ref, u_ref)
         self.saturated += out.saturated
         self.last_error = out.error

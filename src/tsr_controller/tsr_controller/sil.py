@@ -45,9 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def controller_overrides(kind: str, schedule: str) -> dict:
+def controller_overrides(kind: str, schedule: str, rate: float) -> dict:
     """Parameters of the controller node for a --controller choice."""
-    values = {"gain_schedule": schedule}
+    values = {"gain_schedule": schedule, "control_period_s": 1.0 / rate}
     if kind in ("coordinated", "traditional"):
         values["mode"] = kind
     elif kind == "open-loop":
@@ -79,6 +79,13 @@ class Monitor:
         from diagnostic_msgs.msg import DiagnosticArray
         node.create_subscription(DiagnosticArray, topics.PLANT_STATUS,
                                  lambda m: self.plant_status.extend(m.status), topics.STATUS_QOS)
+        node.create_subscription(DiagnosticArray, topics.PLANNER_STATUS, self._on_plan_status, topics.STATUS_QOS)
+        self.plan_info: dict = {}
+
+    def _on_plan_status(self, msg):
+        from tsr_msgs_py.views import diagnostic_values
+        for status in msg.status:
+            self.plan_info = diagnostic_values(status)
 
     def _on_state(self, msg):
         from tsr_msgs_py.views import State
@@ -108,10 +115,11 @@ def summarize(mon: Monitor, d: float, wall_s: float, args) -> dict:
     out = metrics.summary(states[:, 0], states[:, 1:], applied[:n, 1:], d, mon.trajectory)
     traj = mon.trajectory
     out.update({
-        "scenario": args.scenario, "deviation": bool(args.deviation), "plan_model": args.model,
+        "scenario": args.scenario, "deviation": bool(args.deviation),
+        "plan_model": str(mon.plan_info.get("model", args.model)),
         "plant_model": args.plant_model, "controller": args.controller, "gain_schedule": args.schedule,
         "rate_hz": args.rate, "processes": bool(args.processes),
-        "plan": dict(traj.info) if traj is not None else None,
+        "plan": dict(mon.plan_info),
         "tf_s": float(traj.t[-1]) if traj is not None else None,
         "wall_s": wall_s, "real_time_factor": out["sim_time_s"] / wall_s if wall_s > 0 else None,
         "steps_per_s": out["steps"] / wall_s if wall_s > 0 else None,
@@ -193,7 +201,7 @@ def run(args) -> dict:
             recorder = BagRecorder("tsr_bag_recorder", str(args.bag))
             executor.add_node(recorder)
             nodes.append(recorder)
-        ctrl_values = controller_overrides(args.controller, args.schedule)
+        ctrl_values = controller_overrides(args.controller, args.schedule, args.rate)
         if args.processes:
             children = start_processes(args, ctrl_values)
         else:
@@ -212,7 +220,8 @@ def run(args) -> dict:
         # plan
         t0 = time.monotonic()
         if args.plan is not None:
-            _keep, _ = _publish_saved_plan(runner, args.plan)
+            _keep, saved = _publish_saved_plan(runner, args.plan)
+            mon.plan_info = {k: v for k, v in saved.info.items() if not isinstance(v, (list, dict))}
             _progress(f"using saved plan {args.plan}", quiet)
         else:
             _progress(f"planning on the {args.model} model ...", quiet)

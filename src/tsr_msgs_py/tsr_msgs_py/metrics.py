@@ -48,7 +48,8 @@ def trajectory_fuel(trajectory) -> dict[str, float]:
 
 
 def saturation_percent(u: np.ndarray, lower=PLANT_LOWER, upper=PLANT_UPPER, tol=1e-12) -> dict[str, float]:
-    """Share of control periods [%] at which each input sat on a plant limit."""
+    """Share of control periods [%] at which each applied input sat on a plant limit (the controller
+    clips before sending, so the limit is where saturation shows; a planned input on the limit counts)."""
     names = ("l_ddot0", *THRUSTERS)
     at = (u <= lower + tol) | (u >= upper - tol)
     n = max(1, u.shape[0])
