@@ -51,7 +51,7 @@ def test_safe_command_before_trajectory_then_tracking_then_hold(ros_context):
     assert spin_until(ex, lambda: ctrl.trajectory is not None)
     cmd = send_state(ex, io, 10.0, ref.x[100])
     assert ctrl.mode == "tracking" and cmd.t == 10.0
-    np.testing.assert_allclose(cmd.u, ref.u[100], atol=1e-9)  # on the reference: feedback is zero
+    np.testing.assert_allclose(cmd.u, ref.sample(10.05)[1], atol=1e-9)  # on the reference: u* at mid-period
     x = ref.x[100].copy()
     x[2] += 0.01
     assert not np.allclose(send_state(ex, io, 10.0, x).u, ref.u[100])
