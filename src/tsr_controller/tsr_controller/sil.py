@@ -39,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tf", type=float, default=None, help="fixed final time for the plan [s] (planner default if unset)")
     p.add_argument("--plan", type=Path, default=None, help="use this saved plan (tsr-plan --out) instead of planning")
     p.add_argument("--bag", type=Path, default=None, help="record the run to this MCAP file")
+    p.add_argument("--bag-topics", nargs="+", default=None, help="topics to record (default: all TSR topics)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--processes", action="store_true", help="one OS process per node (ros2 run executables)")
     p.add_argument("--timeout", type=float, default=600.0, help="wall-time limit of the whole run [s]")
@@ -198,7 +199,7 @@ def run(args) -> dict:
         if args.bag:
             from tsr_msgs_py.recorder_node import BagRecorder
             args.bag.parent.mkdir(parents=True, exist_ok=True)
-            recorder = BagRecorder("tsr_bag_recorder", str(args.bag))
+            recorder = BagRecorder("tsr_bag_recorder", str(args.bag), topics=args.bag_topics)
             executor.add_node(recorder)
             nodes.append(recorder)
         ctrl_values = controller_overrides(args.controller, args.schedule, args.rate)
@@ -240,9 +241,11 @@ def run(args) -> dict:
             _spin_until(executor, lambda: controller.trajectory is not None, 30, "the controller's trajectory")
         _spin_until(executor, lambda: runner.count_publishers(topics.STATE) >= 1
                     and runner.count_publishers(topics.COMMAND) >= 1, 30, "plant and controller")
-        subscribers = 2 + (recorder is not None)  # controller, monitor, recorder
-        _spin_until(executor, lambda: runner.count_subscribers(topics.STATE) >= subscribers
-                    and runner.count_subscribers(topics.COMMAND) >= 1 + subscribers - 2, 30, "state subscribers")
+        recorded = recorder.recorded_topics if recorder is not None else []
+        state_subs = 2 + (topics.STATE in recorded)  # controller, monitor, recorder
+        command_subs = 1 + (topics.COMMAND in recorded)  # plant, recorder
+        _spin_until(executor, lambda: runner.count_subscribers(topics.STATE) >= state_subs
+                    and runner.count_subscribers(topics.COMMAND) >= command_subs, 30, "subscribers")
         _progress(f"closed loop to t_f = {tf:.1f} s at {args.rate:g} Hz ({args.plant_model} plant, "
                   f"{args.controller} control)", quiet)
         t1 = time.monotonic()
