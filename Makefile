@@ -4,7 +4,7 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 PKGS := tsr_msgs_py tsr_plant tsr_planner tsr_controller
-PKG_FILES := $(shell find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
+PKG_FILES := $(shell find src -type f -not -path '*/__pycache__/*' -not -path '*/build/*' -not -path '*.egg-info/*' -not -name '*.pyc' 2>/dev/null)
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_LOG_DIR ?= $(abspath build/ros_log)
@@ -19,6 +19,7 @@ $(VENV)/.deps: requirements.txt
 	touch $@
 
 $(STAMP): $(VENV)/.deps $(PKG_FILES)
+	rm -rf src/*/build src/*/*.egg-info
 	$(VPY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall $(addprefix ./src/,$(PKGS))
 	touch $@
 

@@ -14,11 +14,11 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from tsr_msgs_py import topics
+from tsr_msgs_py.node_main import spin_node
 from tsr_msgs_py.params import ParamSpec, check_choices, declare_parameters
 from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, Trajectory, ValidationError,
                                make_diagnostic_array, make_diagnostic_status, stamp_to_seconds)
@@ -184,26 +184,7 @@ class ControllerNode(Node):
 
 
 def main(argv=None) -> int:
-    rclpy.init(args=sys.argv if argv is None else argv)
-    try:
-        node = ControllerNode()
-    except (ValueError, model.ModelError) as exc:
-        print(f"controller_node: refused parameters: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(ControllerNode, "controller_node", (ValueError, model.ModelError), argv)
 
 
 if __name__ == "__main__":

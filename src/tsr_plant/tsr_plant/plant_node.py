@@ -6,12 +6,12 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
 
 from tsr_msgs_py import topics
+from tsr_msgs_py.node_main import spin_node
 from tsr_msgs_py.params import ParamSpec, check_choices, declare_parameters
 from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, ValidationError,
                                make_diagnostic_array, make_diagnostic_status, seconds_to_stamp,
@@ -275,28 +275,8 @@ class PlantNode(Node):
 
 
 def main(argv=None) -> int:
-    args = sys.argv if argv is None else argv
-    rclpy.init(args=args)
-    try:
-        node = PlantNode()
-    except model.ModelError as exc:
-        print(f"plant_node: refused parameters: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.get_logger().info(f"stopped at t={node.plant.t:.3f} s after {node.plant.k} steps")
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(PlantNode, "plant_node", (model.ModelError,), argv,
+                     on_stop=lambda n: n.get_logger().info(f"stopped at t={n.plant.t:.3f} s after {n.plant.k} steps"))
 
 
 if __name__ == "__main__":
