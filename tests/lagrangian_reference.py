@@ -38,6 +38,5 @@ def reference_dynamics(tether_mass=True):
     rhs = rhs + gen_force
     # l is prescribed: solve the theta, phi rows with l_ddot = u0
     acc = ca.solve(mass[1:, 1:], rhs[1:] - mass[1:, 0] * u[0])
-    x = ca.vertcat(q[0], qd[0], q[1], qd[1], q[2], qd[2])
     xdot = ca.vertcat(qd[0], u[0], qd[1], acc[0], qd[2], acc[1])
     return ca.Function("reference", [ca.vertcat(q[0], qd[0], q[1], qd[1], q[2], qd[2]), u, p], [xdot])
