@@ -276,7 +276,8 @@ class PlantNode(Node):
 
 def main(argv=None) -> int:
     return spin_node(PlantNode, "plant_node", (model.ModelError,), argv,
-                     on_stop=lambda n: n.get_logger().info(f"stopped at t={n.plant.t:.3f} s after {n.plant.k} steps"))
+                     on_stop=lambda n: print(f"plant_node: stopped at t={n.plant.t:.3f} s after {n.plant.k} steps",
+                                             file=sys.stderr))
 
 
 if __name__ == "__main__":
