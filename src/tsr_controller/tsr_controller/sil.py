@@ -148,12 +148,23 @@ def _to_params(values: dict):
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
+class Interrupted(Exception):
+    """SIGINT / SIGTERM shut the ROS context down."""
+
+
+def _spin_once(executor):
+    import rclpy
+    if not rclpy.ok():
+        raise Interrupted("interrupted by a signal")
+    executor.spin_once(timeout_sec=0.05)
+
+
 def _spin_until(executor, pred, timeout, what):
     deadline = time.monotonic() + timeout
     while not pred():
         if time.monotonic() > deadline:
             raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
-        executor.spin_once(timeout_sec=0.05)
+        _spin_once(executor)
 
 
 def _publish_saved_plan(node, path: Path):
@@ -256,7 +267,7 @@ def run(args) -> dict:
         n_expected = int(round(tf * args.rate)) + 1
         deadline = t1 + args.timeout
         while not (mon.finished and len(mon.states) >= n_expected):
-            executor.spin_once(timeout_sec=0.05)
+            _spin_once(executor)
             now = time.monotonic()
             if now > deadline:
                 raise TimeoutError(f"closed loop did not finish within {args.timeout} s")
@@ -272,11 +283,17 @@ def run(args) -> dict:
         out = summarize(mon, model.Params().d, wall, args)
         out["plan_wall_s"] = plan_wall
         return out
+    except Exception as exc:
+        if not rclpy.ok() and not isinstance(exc, Interrupted):
+            raise Interrupted("interrupted by a signal") from exc
+        raise
     finally:
         if recorder is not None:
             from tsr_msgs_py.recorder_node import drain
-            drain(executor, recorder)
-            recorder.close()
+            if rclpy.ok():
+                drain(executor, recorder)
+            recorder.close()  # finalize the bag also after a signal
+            _progress(f"bag {args.bag} closed: {sum(recorder.counts().values())} messages", quiet)
         for child in children:
             if child.poll() is None:
                 child.send_signal(signal.SIGINT)
@@ -364,8 +381,8 @@ def main(argv=None) -> int:
         print(json.dumps({"status": "failure", "reason": str(exc)}) if args.json else f"tsr-sil: {exc}",
               file=sys.stdout if args.json else sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("tsr-sil: interrupted", file=sys.stderr)
+    except (KeyboardInterrupt, Interrupted):
+        print("tsr-sil: interrupted; the bag (if any) is finalized", file=sys.stderr)
         return 130
     summary["status"] = "success"
     print(json.dumps(summary) if args.json else format_summary(summary))

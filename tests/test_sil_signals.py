@@ -1,0 +1,44 @@
+"""A run stopped by SIGINT or SIGTERM leaves a finalized, readable bag."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tsr_msgs_py import topics
+from tsr_msgs_py.bag import BagReader, decode, info
+from tsr_msgs_py.views import Trajectory
+
+BAG = Path(__file__).resolve().parents[1] / "bags" / "chapter_closed_loop.mcap"
+
+
+@pytest.fixture(scope="module")
+def saved_plan(tmp_path_factory):
+    msg = next(decode(m) for m in BagReader(BAG).messages([topics.TRAJECTORY]))
+    path = tmp_path_factory.mktemp("plan") / "plan.npz"
+    Trajectory.from_msg(msg).save(path)
+    return path
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_finalizes_the_bag(tmp_path, saved_plan, sig):
+    bag = tmp_path / "run.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "tsr_controller.sil", "--plan", str(saved_plan), "--bag", str(bag),
+                             "--rate", "20"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 60
+    line = ""
+    while "t =" not in line and time.monotonic() < deadline:  # progress: the loop is running
+        line = proc.stdout.readline()
+        if not line and proc.poll() is not None:
+            break
+    proc.send_signal(sig)
+    out = proc.communicate(timeout=60)[0]
+    assert proc.returncode == 130, out
+    summary = info(bag)
+    assert summary["has_summary"] and summary["finished"] and not summary["truncated"]
+    counts = {t["topic"]: t["count"] for t in summary["topics"]}
+    assert counts[topics.STATE] > 10 and counts[topics.COMMAND] > 10
+    assert os.path.getsize(bag) > 0
