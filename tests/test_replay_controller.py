@@ -61,3 +61,15 @@ def test_replayed_states_give_the_recorded_commands(ros_context):
     assert len(common) >= 0.95 * len(recorded)
     diff = max(np.max(np.abs(replayed[t] - recorded[t])) for t in common)
     assert diff == 0.0  # the same law on the same inputs: bit-identical commands
+
+
+def test_report_of_the_reference_bag(tmp_path):
+    from tsr_msgs_py.report import make_figures, report
+
+    summary, run = report(BAG)
+    assert summary["final_error_C_m"] < 0.5  # the recorded run captured
+    assert summary["max_error_theta"] > 0.08  # it started from the 5 deg deviation
+    assert 0 < summary["fuel"]["total"] < 200
+    assert summary["fuel"]["total"] == sum(summary["fuel"][k] for k in ("F_Bx", "F_Bz", "F_M"))
+    figures = make_figures(run, tmp_path)
+    assert len(figures) == 4 and all(p.stat().st_size > 10_000 for p in figures)
