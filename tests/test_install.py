@@ -51,6 +51,9 @@ def test_node_executables_join_the_graph_and_stop_on_sigint(ros_context, tmp_pat
     from conftest import spin_until
 
     extra = ["--out", str(tmp_path / "rec.mcap")] if executable == "recorder_node" else []
+    node_name = f"{node_name}_{os.getpid()}"  # unique: another graph on the domain must not answer for it
+    extra += (["--node-name", node_name] if executable == "recorder_node"
+              else ["--ros-args", "-r", f"__node:={node_name}"])
     proc = subprocess.Popen([str(ros2_run_path(package, executable)), *extra], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
     probe = rclpy.create_node("probe", context=ros_context)
