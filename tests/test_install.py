@@ -38,7 +38,7 @@ def test_every_executable_resolves_like_ros2_run(package, executable):
 
 CLI_EXECUTABLES = [("tsr_msgs_py", "tsr_bag"), ("tsr_msgs_py", "tsr_report"), ("tsr_planner", "tsr_plan"), ("tsr_controller", "tsr_sil"),
                    ("tsr_controller", "tsr_reproduce")]
-CLI_EXECUTABLES = [c for c in CLI_EXECUTABLES if c != ("tsr_planner", "tsr_plan")]  # TODO(lead): planner lands
+
 NODE_EXECUTABLES = [("tsr_plant", "plant_node", "plant"), ("tsr_controller", "controller_node", "controller"),
                     ("tsr_msgs_py", "recorder_node", "tsr_bag_recorder")]
 
