@@ -1,0 +1,22 @@
+# Parameters of the tsr_planner node "planner" (installed to share/tsr_planner/config/planner.yaml).
+# Run: planner_node --ros-args --params-file share/tsr_planner/config/planner.yaml
+planner:
+  ros__parameters:
+    scenario: chapter            # boundary conditions of section 5.3
+    model: coupled               # coupled | chapter | rod
+    initial_deviation: false     # plan from the chapter's deviated state (l0 + 0.1 m, theta0 + 5 deg)
+    deploy_accel_min: -0.2       # m/s^2, planning limits of section 5.3
+    deploy_accel_max: -0.02      # m/s^2
+    thrust_max: 0.15             # N, |F_Bx|, |F_Bz|, |F_M|
+    phi_max_deg: 1.0             # deg, |phi| bound
+    free_tf: false               # fixed tf (see README "Final time")
+    tf_s: 230.0                  # s
+    time_weight: 0.05            # N^2, cost per second when free_tf
+    deploy_reg_weight: 0.1       # eps of eps * int l_ddot0^2 dt (README "Regularization")
+    mesh_intervals: 12
+    mesh_degree: 5
+    degree_max: 10
+    mesh_tolerance: 1.0e-5       # max relative state error per interval
+    max_refinements: 10
+    max_wall_time_s: 20.0
+    trajectory_dt_s: 1.0         # published trajectory resampled every 1 s (plus mesh boundaries)
