@@ -116,6 +116,18 @@ class Mesh:
         s = [b[k] + (lgr.points(n) + 1.0) / 2.0 * self.fractions[k] for k, n in enumerate(self.degrees)]
         return np.concatenate(s + [[1.0]])
 
+    def cut(self, s_cut: float, min_fraction: float = 0.05) -> "Mesh":
+        """The part of the mesh after normalized time s_cut, renormalized to [0, 1]. The interval containing s_cut
+        is truncated, or merged into the next one when less than min_fraction of it remains."""
+        b = self.boundaries
+        k = int(np.clip(np.searchsorted(b, s_cut, side="right") - 1, 0, self.n_intervals - 1))
+        fr = [b[k + 1] - s_cut] + list(self.fractions[k + 1:])
+        deg = [self.degrees[k]] + list(self.degrees[k + 1:])
+        if len(fr) > 1 and fr[0] < min_fraction * self.fractions[k]:
+            fr[1] += fr[0]
+            fr, deg = fr[1:], deg[1:]
+        return Mesh(tuple(fr), tuple(deg))
+
     def summary(self) -> dict:
         return {"intervals": self.n_intervals, "nodes": self.n_collocation + 1,
                 "degree_min": min(self.degrees), "degree_max": max(self.degrees)}
@@ -186,6 +198,7 @@ class PlannerConfig:
     max_iter: int = 1000
     max_wall_time_s: float = 20.0  # per IPOPT call, and no new refinement starts after it in total
     cost_scale: float = 1e-2  # objective divided by this (typical J) for IPOPT
+    warm_start_duals: bool = True  # replans and refinement steps start IPOPT from transferred multipliers
 
     def __post_init__(self):
         if self.model not in tsr_model.VARIANTS:
@@ -297,8 +310,9 @@ def check_boundary_conditions(cfg: PlannerConfig, x0: np.ndarray, xf: np.ndarray
     """Plain-language reason why the boundary conditions cannot be met, or None if no obvious obstruction.
 
     Necessary conditions only: bounds at the end points and the tether kinematics l_ddot = l_ddot0."""
+    slack = 1e-3 * max(abs(cfg.phi_min), abs(cfg.phi_max), 1e-9)  # bounds tolerance (nodes sit on the bound)
     for name, x in (("initial", x0), ("final", xf)):
-        if not cfg.phi_min - 1e-12 <= x[4] <= cfg.phi_max + 1e-12:
+        if not cfg.phi_min - slack <= x[4] <= cfg.phi_max + slack:
             return (f"{name} attitude phi={math.degrees(x[4]):.3f} deg is outside the bound "
                     f"[{math.degrees(cfg.phi_min):.3f}, {math.degrees(cfg.phi_max):.3f}] deg")
         if x[0] < cfg.min_tether_length_m:
@@ -378,8 +392,9 @@ class CollocationSolution:
         return xs, us
 
     def final_control(self) -> np.ndarray:
-        """Control polynomial of the last interval extrapolated to tf (it is not a collocation point)."""
-        return self.evaluate([self.tf])[1][0]
+        """Control at tf, which is not a collocation point: the last collocation value, held (extrapolating
+        the control polynomial to tf is unreliable)."""
+        return self.U[-1].copy()
 
     def interval_errors(self, f: ca.Function, p: np.ndarray, scale: np.ndarray, extra: int = 1) -> np.ndarray:
         """Max relative state error per interval (GPOPS-II estimate).
@@ -555,8 +570,10 @@ class PlanResult:
                 "max_bound_violation": _num(self.max_bound_violation)}
 
     def dense(self, dt: float = 1.0, start_time: float = 0.0):
-        """Trajectory resampled every `dt` s (plus interval boundaries and tf) from the collocation polynomials;
-        controls are clipped to the bounds (the overshoot clipped is reported in info), xdot from the model."""
+        """Trajectory resampled every `dt` s, plus all collocation nodes and interval boundaries, from the collocation
+        polynomials; controls are clipped to the bounds (the overshoot clipped is reported in info), xdot from the
+        model. Including the nodes keeps a consumer's Hermite interpolation within ~1e-6 of the polynomials where
+        the solution changes fast (the first seconds, bound junctions of phi)."""
         if not self.ok:
             raise RuntimeError(f"no trajectory: {self.reason}")
         return dense_trajectory(self.solution, self.config, dt, self.trajectory.info, start_time)
@@ -578,7 +595,7 @@ def dense_trajectory(sol: CollocationSolution, cfg: PlannerConfig, dt: float = 1
                      start_time: float = 0.0):
     if not dt > 0:
         raise ValueError(f"dt={dt} must be > 0")
-    grid = np.concatenate([np.arange(0.0, sol.tf, dt), sol.interval_times, [sol.tf]])
+    grid = np.concatenate([np.arange(0.0, sol.tf, dt), sol.interval_times, sol.node_times, [sol.tf]])
     grid = np.unique(np.round(grid, 9))
     keep = np.concatenate([[True], np.diff(grid) > 1e-6])
     grid = grid[keep]
@@ -595,6 +612,43 @@ def _failure(cfg: PlannerConfig, reason: str, ipopt_status="not_run", t0=None, h
     return PlanResult("failure", reason, ipopt_status, cfg.model, float("nan"), float("nan"), float("nan"),
                       float("nan"), iterations, time.perf_counter() - t0 if t0 else 0.0, None, history or [],
                       float("nan"), False, config=cfg)
+
+
+def _node_quadrature(mesh: Mesh, tf: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per collocation point: LGR weight w_i and c_i w_i with c_i = h_k / 2 (the quadrature factor)."""
+    w = np.concatenate([lgr.weights(n) for n in mesh.degrees])
+    c = np.concatenate([np.full(n, 0.5 * tf * f) for f, n in zip(mesh.fractions, mesh.degrees)])
+    return w, c * w
+
+
+def transfer_guess(prev: CollocationSolution, prev_warm: dict | None, tr: Transcription, tf_new: float, shift: float,
+                   cfg: PlannerConfig, x0, xf):
+    """Initial point on a new mesh from a previous solution evaluated at t + shift (old clock): primal from its
+    polynomials; duals (if available) as densities interpolated in time, so that the defect multipliers
+    Lambda_i = w_i lambda(t_i) (LGR costate relation) and bound multipliers nu_i = c_i w_i mu(t_i) carry over
+    (exactly on intervals the two meshes share)."""
+    mesh = tr.mesh
+    t_new = mesh.node_fractions() * tf_new + shift
+    Xg, Ug = prev.evaluate(t_new)
+    Ug = np.clip(Ug[:-1], cfg.input_lower, cfg.input_upper)
+    Xg[0], Xg[-1] = x0, xf
+    z0 = tr.pack(Xg, Ug, tf_new)
+    if prev_warm is None:
+        return z0, None, None
+    nco, ncn = prev.mesh.n_collocation, mesh.n_collocation
+    t_old = prev.node_times[:-1]
+    w_old, cw_old = _node_quadrature(prev.mesh, prev.tf)
+    w_new, cw_new = _node_quadrature(mesh, tf_new)
+    lam_g = prev_warm["lam_g"].reshape(nco, N_X) / w_old[:, None]
+    lam_w = prev_warm["lam_x"][:10 * nco].reshape(nco, 10) / cw_old[:, None]
+    tc = t_new[:-1]
+    lam_g_new = np.column_stack([np.interp(tc, t_old, lam_g[:, j]) for j in range(N_X)]) * w_new[:, None]
+    lam_w_new = np.column_stack([np.interp(tc, t_old, lam_w[:, j]) for j in range(10)]) * cw_new[:, None]
+    lam_x = np.concatenate([lam_w_new.reshape(-1), prev_warm["lam_x"][10 * nco:10 * nco + N_X]]
+                           + ([prev_warm["lam_x"][-1:]] if tr.free_tf and prev.mesh is not None else []))
+    if lam_x.size != tr.n_vars:  # tf mode changed: no dual start
+        return z0, None, None
+    return z0, lam_x, lam_g_new.reshape(-1)
 
 
 # ------------------------------------------------------------------------------------- planner
@@ -627,7 +681,12 @@ class Planner:
             return _failure(cfg, "infeasible request: " + reason, t0=t0)
 
         warm_ok = warm is not None and warm.ok and warm.warm_data is not None and warm.solution is not None
-        mesh = warm.mesh if warm_ok else cfg.initial_mesh()
+        if warm_ok:
+            # keep the previous mesh in absolute time: drop what lies before t_offset
+            horizon = warm.tf if cfg.free_tf else tf_fixed + t_offset
+            mesh = warm.mesh.cut(min(max(t_offset / horizon, 0.0), 0.999)) if t_offset > 0 else warm.mesh
+        else:
+            mesh = cfg.initial_mesh()
         history, iterations = [], 0
         deadline = t0 + cfg.max_wall_time_s
         result = None
@@ -638,21 +697,17 @@ class Planner:
             par = nlp_parameters(cfg, tf_fixed)
             args = {"lbx": lbx, "ubx": ubx, "lbg": 0.0, "ubg": 0.0, "p": par}
             use_warm_solver = False
-            tf_guess = tf_fixed if not cfg.free_tf else (prev_sol.tf - t_offset if prev_sol is not None and it == 0
-                                                         else (prev_sol.tf if prev_sol is not None else cfg.tf_s))
             if prev_sol is not None:
-                # previous solution, shifted by t_offset on the first solve of a replan, on the new nodes
+                # previous solution (shifted by t_offset on the first solve of a replan) on the new nodes
                 shift = t_offset if (warm_ok and it == 0) else 0.0
-                tfg = max(tf_guess, 1e-3)
-                tn = mesh.node_fractions() * tfg
-                Xg, Ug = prev_sol.evaluate(tn + shift)
-                Ug = np.clip(Ug[:-1], cfg.input_lower, cfg.input_upper)
-                Xg[0], Xg[-1] = x0, xf
-                args["x0"] = np.clip(tr.pack(Xg, Ug, tfg), lbx, ubx)
-                if prev_warm is not None and prev_warm["mesh"] == mesh:
-                    args["lam_x0"], args["lam_g0"] = prev_warm["lam_x"], prev_warm["lam_g"]
+                tfg = tf_fixed if not cfg.free_tf else max(prev_sol.tf - shift, 1e-3)
+                z0, lam_x0, lam_g0 = transfer_guess(prev_sol, prev_warm, tr, tfg, shift, cfg, x0, xf)
+                args["x0"] = np.clip(z0, lbx, ubx)
+                if lam_x0 is not None and cfg.warm_start_duals:
+                    args["lam_x0"], args["lam_g0"] = lam_x0, lam_g0
                     use_warm_solver = True
             else:
+                tf_guess = tf_fixed if not cfg.free_tf else cfg.tf_s
                 tn = mesh.node_fractions() * tf_guess
                 Xg, Ug = initial_guess(cfg, x0, xf, tf_guess, tn)
                 args["x0"] = np.clip(tr.pack(Xg, Ug[:-1], tf_guess), lbx, ubx)

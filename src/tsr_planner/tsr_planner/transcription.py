@@ -197,7 +197,7 @@ class Transcription:
             if warm:
                 opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
                              "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
-                             "ipopt.mu_init": 1e-5})
+                             "ipopt.mu_init": 1e-3})
             t0 = time.perf_counter()
             self._solvers[warm] = ca.nlpsol("lgr_warm" if warm else "lgr_cold", "ipopt", self.nlp, opts)
             self.build_time_s += time.perf_counter() - t0
