@@ -1,0 +1,157 @@
+"""Planner node in-process: services, latched trajectory for late subscribers, status, replan, bad requests."""
+import os
+import threading
+import time
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
+os.environ.setdefault("ROS_LOG_DIR", "/tmp/roslog_planner")
+
+import math  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from tsr_msgs_py import topics, views  # noqa: E402
+from tsr_plant import scenario  # noqa: E402
+from tsr_planner.planner_node import PlannerNode  # noqa: E402
+
+TIMEOUT_S = 60.0
+
+
+def _wait(predicate, timeout=TIMEOUT_S):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+class Graph:
+    """Planner node + a client node on one SingleThreadedExecutor spinning in a thread."""
+
+    def __init__(self):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        overrides = [Parameter("model", value="rod"), Parameter("mesh_tolerance", value=1e-4)]
+        self.node = PlannerNode(context=self.ctx, parameter_overrides=overrides)
+        self.client = rclpy.create_node("planner_test_client", context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.client)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        self.plan = self.client.create_client(Trigger, topics.PLAN_SERVICE)
+        self.replan = self.client.create_client(Trigger, topics.REPLAN_SERVICE)
+        self.state_pub = self.client.create_publisher(JointState, topics.STATE, topics.STATE_QOS)
+        assert self.plan.wait_for_service(10.0) and self.replan.wait_for_service(10.0)
+
+    def call(self, cli):
+        future = cli.call_async(Trigger.Request())
+        assert _wait(future.done), "service did not answer"
+        return future.result()
+
+    def latched(self, msg_type, topic, qos):
+        """Messages received by a new (late) subscriber."""
+        got = []
+        sub = self.client.create_subscription(msg_type, topic, got.append, qos)
+        _wait(lambda: got, 10.0)
+        self.client.destroy_subscription(sub)
+        return got
+
+    def close(self):
+        self.executor.shutdown()
+        self.thread.join(10.0)
+        self.node.destroy_node()
+        self.client.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+@pytest.fixture(scope="module")
+def graph():
+    g = Graph()
+    yield g
+    g.close()
+
+
+def test_plan_service_serves_a_latched_trajectory_and_status(graph):
+    resp = graph.call(graph.plan)
+    assert resp.success, resp.message
+    assert "cost" in resp.message
+    msgs = graph.latched(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)  # subscriber joins after
+    assert len(msgs) == 1
+    traj = views.Trajectory.from_msg(msgs[0])
+    assert traj.start_time == 0.0 and traj.t[0] == 0.0 and traj.t[-1] == pytest.approx(230.0)
+    assert np.allclose(traj.x[0], scenario.initial_state(), atol=1e-9)
+    assert np.allclose(traj.x[-1], scenario.final_state(), atol=1e-6)
+    assert np.all(traj.u[:, 0] <= -0.02 + 1e-9) and np.all(np.abs(traj.u[:, 1:]) <= 0.15 + 1e-9)
+    status = graph.latched(DiagnosticArray, topics.PLANNER_STATUS, topics.STATUS_QOS)
+    values = views.diagnostic_values(status[-1].status[0])
+    assert values["status"] == "success" and values["model"] == "rod" and values["request"] == "plan"
+    for key in ("cost", "solve_time_s", "iterations", "mesh_intervals", "error_estimate"):
+        assert float(values[key]) > 0
+
+
+def test_node_stays_responsive_during_a_solve(graph):
+    first = graph.plan.call_async(Trigger.Request())
+    assert _wait(lambda: graph.node._busy, 10.0)
+    # while solving, the executor still answers: a parameter read and a second request ("busy")
+    assert graph.node.get_parameter("model").value == "rod"
+    second = graph.plan.call_async(Trigger.Request())
+    assert _wait(second.done)
+    answered_while_busy = not first.done()
+    assert not second.result().success and "busy" in second.result().message
+    assert _wait(first.done) and first.result().success
+    assert answered_while_busy
+
+
+def test_replan_from_latest_state_is_warm_and_time_shifted(graph):
+    assert graph.call(graph.plan).success
+    base = views.Trajectory.from_msg(graph.latched(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)[0])
+    x, _ = base.sample(30.0)
+    x = x + np.array([0.1, 0.0, math.radians(0.01), 0, 0, 0])
+    graph.state_pub.publish(views.State(30.0, x).to_msg())
+    assert _wait(lambda: graph.node._state is not None and graph.node._state.t == 30.0, 10.0)
+    resp = graph.call(graph.replan)
+    assert resp.success, resp.message
+    traj = views.Trajectory.from_msg(graph.latched(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)[0])
+    assert traj.start_time == pytest.approx(30.0)
+    assert traj.t[-1] == pytest.approx(200.0)  # same capture time: 230 s on the plan clock
+    assert np.allclose(traj.x[0], x, atol=1e-9)
+    assert graph.node._last.mesh_history[0]["warm_start"]
+
+
+def test_bad_requests_fail_with_reason_and_keep_the_last_trajectory(graph):
+    assert graph.call(graph.plan).success
+    before = graph.latched(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)[0]
+    # parameters: rejected with a reason
+    res = graph.node.set_parameters([Parameter("deploy_accel_min", value=0.0)])[0]
+    assert not res.successful and "min" in res.reason
+    res = graph.node.set_parameters([Parameter("model", value="spring")])[0]
+    assert not res.successful and "model" in res.reason
+    # infeasible boundary conditions: a 120 s approach cannot pay out the tether
+    assert graph.node.set_parameters([Parameter("tf_s", value=120.0)])[0].successful
+    try:
+        resp = graph.call(graph.plan)
+        assert not resp.success and "infeasible" in resp.message
+        status = graph.latched(DiagnosticArray, topics.PLANNER_STATUS, topics.STATUS_QOS)[-1].status[0]
+        assert views.diagnostic_values(status)["status"] == "failure" and status.level == bytes([views.DIAG_ERROR])
+    finally:
+        graph.node.set_parameters([Parameter("tf_s", value=230.0)])
+    # a NaN state
+    bad = views.State(40.0, np.zeros(6)).to_msg()
+    bad.position = [float("nan"), 0.0, 0.0]
+    graph.state_pub.publish(bad)
+    assert _wait(lambda: graph.node._state_error is not None, 10.0)
+    resp = graph.call(graph.replan)
+    assert not resp.success and "non-finite" in resp.message
+    after = graph.latched(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)[0]
+    assert after.header.stamp == before.header.stamp and len(after.points) == len(before.points)
