@@ -40,7 +40,7 @@ CLI_EXECUTABLES = [("tsr_msgs_py", "tsr_bag"), ("tsr_msgs_py", "tsr_report"), ("
                    ("tsr_controller", "tsr_reproduce")]
 
 NODE_EXECUTABLES = [("tsr_plant", "plant_node", "plant"), ("tsr_controller", "controller_node", "controller"),
-                    ("tsr_msgs_py", "recorder_node", "tsr_bag_recorder")]
+                    ("tsr_msgs_py", "recorder_node", "tsr_bag_recorder"), ("tsr_planner", "planner_node", "planner")]
 
 
 @pytest.mark.parametrize("package, executable, node_name", NODE_EXECUTABLES)

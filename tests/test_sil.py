@@ -6,7 +6,6 @@ import pytest
 
 from tsr_controller import sil
 
-pytest.importorskip("tsr_planner.planner_node")  # TODO(lead): remove once the planner node lands
 
 
 def run(*argv):

@@ -137,9 +137,9 @@ def plant_values(args, tf: float) -> dict:
 
 
 def planner_values(args) -> dict:
-    values = {"model_variant": args.model}
+    values = {"model": args.model}
     if args.tf is not None:
-        values.update(tf_mode="fixed", tf_s=float(args.tf))
+        values.update(free_tf=False, tf_s=float(args.tf))
     return values
 
 
