@@ -222,7 +222,8 @@ def test_warm_replan_from_a_perturbed_state(plans):
     assert warm.tf == pytest.approx(cold.tf - 20.0)
     assert np.allclose(warm.trajectory.x[0], x_new) and np.allclose(warm.trajectory.x[-1], scenario.final_state())
     assert warm.iterations < cold.iterations / 2  # primal-dual warm start on the cut mesh
-    assert warm.error_estimate <= cold.config.mesh_tolerance
+    assert warm.mesh_converged
+    assert warm.error_estimate <= cold.config.mesh_tolerance * cold.config.replan_tolerance_factor
     # a larger perturbation still converges (possibly with refinement)
     big = ocp.Planner(cold.config).replan(x20[0] + np.array([0.5, 0.01, math.radians(0.2), 0, 0, 0]), 20.0, cold)
     assert big.ok, big.reason

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import math
 import threading
 import time
@@ -192,6 +193,10 @@ class PlannerConfig:
     degree_max: int = 10
     mesh_tolerance: float = 1e-5  # max relative state error per interval
     max_refinements: int = 10
+    refine_safety: float = 0.1  # refinement aims at refine_safety * mesh_tolerance
+    refine_ipopt_tol: float = 1e-8  # IPOPT tolerance on meshes before the last; if looser than ipopt_tol, the
+    # accepted mesh is polished to ipopt_tol (measured: no gain here, so off by default)
+    replan_tolerance_factor: float = 3.0  # a warm replan accepts its first mesh if error <= factor * mesh_tolerance
     max_intervals: int = 120
     # solver
     ipopt_tol: float = 1e-8
@@ -209,7 +214,7 @@ class PlannerConfig:
         object.__setattr__(self, "xf", _state("xf (final state)", self.xf))
         for name in ("deploy_accel_min", "deploy_accel_max", "thrust_max", "phi_min", "phi_max",
                      "min_tether_length_m", "tf_s", "tf_min_s", "tf_max_s", "time_weight", "deploy_reg_weight",
-                     "deploy_reg_ref", "mesh_grading", "mesh_tolerance", "ipopt_tol", "max_wall_time_s", "cost_scale"):
+                     "deploy_reg_ref", "mesh_grading", "refine_safety", "refine_ipopt_tol", "replan_tolerance_factor", "mesh_tolerance", "ipopt_tol", "max_wall_time_s", "cost_scale"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         for name in ("mesh_intervals", "mesh_degree", "degree_min", "degree_max", "max_refinements",
                      "max_intervals", "max_iter"):
@@ -414,9 +419,10 @@ class CollocationSolution:
         xe, ue, x_end = [], [], []
         for (k, n, m), tau in zip(blocks, taus):
             xk, uk = self.X[off[k]:off[k] + n + 1], self.U[off[k]:off[k] + n]
-            xe.append(lgr.lagrange_matrix(lgr.support(n), tau) @ xk)
-            ue.append(lgr.lagrange_matrix(lgr.points(n), tau) @ uk)
-            x_end.append(lgr.lagrange_matrix(lgr.support(n), lgr.support(m)[1:]) @ xk)
+            lx, lu, lend = _error_matrices(n, m)
+            xe.append(lx @ xk)
+            ue.append(lu @ uk)
+            x_end.append(lend @ xk)
         fx = np.asarray(f(np.vstack(xe).T, np.vstack(ue).T, p)).T
         errs = np.empty(self.mesh.n_intervals)
         pos = 0
@@ -428,25 +434,35 @@ class CollocationSolution:
         return errs
 
 
+@functools.lru_cache(maxsize=None)
+def _error_matrices(n: int, m: int):
+    """Degree-n state / control polynomials evaluated at the m LGR points, and the state at the m support points
+    after -1."""
+    tau = lgr.points(m)
+    return (lgr.lagrange_matrix(lgr.support(n), tau), lgr.lagrange_matrix(lgr.points(n), tau),
+            lgr.lagrange_matrix(lgr.support(n), lgr.support(m)[1:]))
+
+
 def relative_error_scale(sol: CollocationSolution) -> np.ndarray:
     return np.maximum(np.max(np.abs(sol.X), axis=0), STATE_SCALE)
 
 
 def refine_mesh(mesh: Mesh, errors: np.ndarray, tol: float, degree_min: int, degree_max: int,
-                max_intervals: int) -> Mesh:
+                max_intervals: int, safety: float = 1.0) -> Mesh:
     """ph refinement (Patterson, Hager & Rao 2015; GPOPS-II's default): for each interval with error e > tol,
     the degree increase that should bring e below tol at a p-convergence rate of N^-P is
         P = ceil(log(e / tol) / log(N)).
     If N + P <= degree_max the degree is raised (the solution is smooth enough for p-refinement); otherwise the
     interval is split into B = max(ceil((N + P) / degree_min), 2) equal intervals of degree degree_min
-    (h-refinement where a higher degree does not pay, e.g. around control switches)."""
+    (h-refinement where a higher degree does not pay, e.g. around control switches). `safety` < 1 aims below
+    tol (the estimate is not monotone in N), which saves refinement iterations."""
     fr, deg = [], []
     for f_k, n, e in zip(mesh.fractions, mesh.degrees, errors):
         if e <= tol:
             fr.append(f_k)
             deg.append(n)
             continue
-        p_inc = max(1, int(math.ceil(math.log(e / tol) / math.log(max(n, 2)))))
+        p_inc = max(1, int(math.ceil(math.log(e / (safety * tol)) / math.log(max(n, 2)))))
         if n + p_inc <= degree_max:
             fr.append(f_k)
             deg.append(n + p_inc)
@@ -691,7 +707,11 @@ class Planner:
         deadline = t0 + cfg.max_wall_time_s
         result = None
         prev_sol, prev_warm = (warm.solution, warm.warm_data) if warm_ok else (None, None)
-        for it in range(cfg.max_refinements + 1):
+        # a replan expects its first mesh to do: solve it tightly; refinement steps are solved loosely and the
+        # accepted mesh is then polished to ipopt_tol from the loose solution (primal and dual)
+        polishing = warm_ok or cfg.refine_ipopt_tol <= cfg.ipopt_tol
+        it, first_solve = 0, True
+        while True:
             tr = SOLVER_CACHE.get(mesh, cfg.model, cfg.free_tf, cfg.solver_key())
             lbx, ubx = nlp_bounds(tr, cfg, x0, xf)
             par = nlp_parameters(cfg, tf_fixed)
@@ -699,7 +719,7 @@ class Planner:
             use_warm_solver = False
             if prev_sol is not None:
                 # previous solution (shifted by t_offset on the first solve of a replan) on the new nodes
-                shift = t_offset if (warm_ok and it == 0) else 0.0
+                shift = t_offset if (warm_ok and first_solve) else 0.0
                 tfg = tf_fixed if not cfg.free_tf else max(prev_sol.tf - shift, 1e-3)
                 z0, lam_x0, lam_g0 = transfer_guess(prev_sol, prev_warm, tr, tfg, shift, cfg, x0, xf)
                 args["x0"] = np.clip(z0, lbx, ubx)
@@ -711,7 +731,9 @@ class Planner:
                 tn = mesh.node_fractions() * tf_guess
                 Xg, Ug = initial_guess(cfg, x0, xf, tf_guess, tn)
                 args["x0"] = np.clip(tr.pack(Xg, Ug[:-1], tf_guess), lbx, ubx)
-            solver = tr.solver(warm=use_warm_solver)
+            # intermediate meshes are solved to a looser tolerance; the accepted mesh is polished below
+            solver = tr.solver(warm=use_warm_solver, tol=None if polishing else cfg.refine_ipopt_tol)
+            first_solve = False
             out = solver(**args)
             stats = solver.stats()
             iterations += int(stats.get("iter_count", 0))
@@ -723,7 +745,7 @@ class Planner:
             entry = {"iteration": it, "intervals": mesh.n_intervals, "nodes": mesh.n_collocation + 1,
                      "degrees": list(mesh.degrees), "fractions": list(mesh.fractions), "ipopt_status": ipopt_status,
                      "ipopt_iterations": int(stats.get("iter_count", 0)), "cost": fuel, "tf": tf_sol,
-                     "warm_start": use_warm_solver, "build_time_s": tr.build_time_s,
+                     "warm_start": use_warm_solver, "polish": polishing, "build_time_s": tr.build_time_s,
                      "solve_time_s": float(stats.get("t_wall_total", float("nan")))}
             if ipopt_status not in SUCCESS_STATUSES:
                 entry["max_error"] = float("nan")
@@ -741,18 +763,22 @@ class Planner:
                          "lam_g": np.asarray(out["lam_g"]).reshape(-1)}
             result = (sol, fuel, reg, float(out["f"]) * cfg.cost_scale, ipopt_status, max_err, warm_data, errors)
             prev_sol, prev_warm = sol, warm_data
-            if max_err <= cfg.mesh_tolerance:
+            accept = cfg.mesh_tolerance * (cfg.replan_tolerance_factor if warm_ok and it == 0 else 1.0)
+            stop = max_err <= accept or it >= cfg.max_refinements or time.perf_counter() > deadline
+            if not stop:
+                try:
+                    mesh = refine_mesh(mesh, errors, cfg.mesh_tolerance, cfg.degree_min, cfg.degree_max,
+                                       cfg.max_intervals, cfg.refine_safety)
+                    it += 1
+                    polishing = cfg.refine_ipopt_tol <= cfg.ipopt_tol
+                    continue
+                except PlannerConfigError as exc:
+                    history[-1]["note"] = str(exc)
+            if polishing:
                 break
-            if it == cfg.max_refinements or time.perf_counter() > deadline:
-                break
-            try:
-                mesh = refine_mesh(mesh, errors, cfg.mesh_tolerance, cfg.degree_min, cfg.degree_max,
-                                   cfg.max_intervals)
-            except PlannerConfigError as exc:
-                history[-1]["note"] = str(exc)
-                break
+            polishing = True  # same mesh once more, tight tolerance
         sol, fuel, reg, objective, ipopt_status, max_err, warm_data, errors = result
-        converged = max_err <= cfg.mesh_tolerance
+        converged = max_err <= cfg.mesh_tolerance * (cfg.replan_tolerance_factor if warm_ok and it == 0 else 1.0)
         violation = self._verify(sol, x0, xf)
         t_total = time.perf_counter() - t0
         if violation > 1e-5:

@@ -49,9 +49,11 @@ def node_functions(variant: str):
     hess = ca.triu(ca.hessian(lag, w)[0])
     vt = a * gq - ca.mtimes(jphi.T, lam)  # d/dw of the Lagrangian term per unit c
     jsp, hsp = jphi.sparsity(), hess.sparsity()
-    first = ca.Function("node_first", [xs, us, p, eps, ref], [phi, jphi.nz[:], q, gq[N_X:]])
+    dyn = ca.Function("node_dyn", [xs, us, p], [phi])
+    first = ca.Function("node_first", [xs, us, p], [phi, jphi.nz[:]])
+    cost = ca.Function("node_cost", [us, eps, ref], [q, gq[N_X:]])
     second = ca.Function("node_second", [xs, us, p, lam, a, eps, ref], [hess.nz[:], vt])
-    return first, second, jsp, hsp
+    return dyn, first, cost, second, jsp, hsp
 
 
 def _coo_sparsity(nrow, ncol, rows, cols):
@@ -100,8 +102,8 @@ class Transcription:
         self.interval_fraction, self.weights = frac, wts
         x_index = np.concatenate([N_W * np.arange(nc), [N_W * nc]])  # first variable of each state node
 
-        first, second, jsp, hsp = node_functions(variant)
-        first_map, second_map = first.map(nc), second.map(nc)
+        dyn, first, cost, second, jsp, hsp = node_functions(variant)
+        dyn_map, first_map, cost_map, second_map = dyn.map(nc), first.map(nc), cost.map(nc), second.map(nc)
         jr, jc = np.array(jsp.get_triplet()[0]), np.array(jsp.get_triplet()[1])
         hr, hc = np.array(hsp.get_triplet()[0]), np.array(hsp.get_triplet()[1])
         nj, nh = jr.size, hr.size
@@ -116,11 +118,15 @@ class Transcription:
         half_frac = ca.DM(0.5 * frac).T  # 1 x nc
         c = tf * half_frac  # c_i = tf * fraction / 2
         cw = c * ca.DM(wts).T  # quadrature factor of the objective
-        phi, jphi, q, gq = first_map(XS, US, par[:6], par[8], par[9])
+        phi_only = dyn_map(XS, US, par[:6])  # for g
+        phi, jphi = first_map(XS, US, par[:6])  # for the Jacobian
+        q, gq = cost_map(US, par[8], par[9])
 
         # defects: linear D part as a constant sparse matrix on the state nodes, nonlinear part per node
         d_mat = ca.DM(ca.Sparsity.triplet(self.n_nodes, nc, d_j.tolist(), d_i.tolist()), d_v)
-        g = ca.vec(ca.mtimes(x_nodes, d_mat) - phi * ca.repmat(c, N_X, 1))
+        linear = ca.mtimes(x_nodes, d_mat)
+        g = ca.vec(linear - phi_only * ca.repmat(c, N_X, 1))
+        g_jac = ca.vec(linear - phi * ca.repmat(c, N_X, 1))
         obj = (ca.mtimes(q, cw.T) + par[7] * tf) * par[10]
 
         # constraint Jacobian: triplets (row, col) with a constant or a variable value
@@ -174,7 +180,7 @@ class Transcription:
 
         self.nlp = {"x": z, "p": par, "f": obj, "g": g}
         self.fn_grad_f = ca.Function("nlp_grad_f", [z, par], [obj, grad], ["x", "p"], ["f", "grad"])
-        self.fn_jac_g = ca.Function("nlp_jac_g", [z, par], [g, jac], ["x", "p"], ["g", "jac"])
+        self.fn_jac_g = ca.Function("nlp_jac_g", [z, par], [g_jac, jac], ["x", "p"], ["g", "jac"])
         self.fn_hess_l = ca.Function("nlp_hess_l", [z, par, lam_f, lam_g], [hess],
                                      ["x", "p", "lam_f", "lam_g"], ["hess"])
         fuel = ca.mtimes(0.5 * ca.sum1((US[1:, :] * ca.DM(INPUT_SCALE[1:])) ** 2), cw.T)
@@ -183,25 +189,28 @@ class Transcription:
         self._solvers = {}
         self.build_time_s = time.perf_counter() - t0
 
-    def solver(self, warm: bool):
-        """IPOPT solver (cold or warm-start options), created once."""
-        if warm not in self._solvers:
-            tol, max_iter, max_wall = self.solver_key
+    def solver(self, warm: bool, tol: float | None = None):
+        """IPOPT solver (cold or warm-start options, tolerance tol or the key's), created once per kind."""
+        kind = (warm, tol)
+        if kind not in self._solvers:
+            key_tol, max_iter, max_wall = self.solver_key
+            tol = key_tol if tol is None else tol
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
                     "ipopt.acceptable_tol": max(1e-6, 100 * tol), "ipopt.acceptable_iter": 10,
                     "ipopt.max_iter": max_iter, "ipopt.max_wall_time": max_wall,
                     "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
+                    "ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,  # AMD, no scaling: ~2x faster here
                     "ipopt.constr_viol_tol": 1e-8, "error_on_fail": False, "calc_lam_p": False,
                     "no_nlp_grad": True, "grad_f": self.fn_grad_f, "jac_g": self.fn_jac_g,
                     "hess_lag": self.fn_hess_l}
             if warm:
                 opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
                              "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
-                             "ipopt.mu_init": 1e-3})
+                             "ipopt.mu_init": 1e-5})
             t0 = time.perf_counter()
-            self._solvers[warm] = ca.nlpsol("lgr_warm" if warm else "lgr_cold", "ipopt", self.nlp, opts)
+            self._solvers[kind] = ca.nlpsol("lgr_warm" if warm else "lgr_cold", "ipopt", self.nlp, opts)
             self.build_time_s += time.perf_counter() - t0
-        return self._solvers[warm]
+        return self._solvers[kind]
 
     # --- packing between physical arrays and the scaled decision vector
     def pack(self, X: np.ndarray, U: np.ndarray, tf: float) -> np.ndarray:
