@@ -152,10 +152,16 @@ class Interrupted(Exception):
     """SIGINT / SIGTERM shut the ROS context down."""
 
 
+_STOP: list[int] = []  # signals received; checked between spins so the graph stays valid for the bag
+
+
+def _on_signal(signum, _frame):
+    _STOP.append(signum)
+
+
 def _spin_once(executor):
-    import rclpy
-    if not rclpy.ok():
-        raise Interrupted("interrupted by a signal")
+    if _STOP:
+        raise Interrupted(f"interrupted by {signal.Signals(_STOP[0]).name}")
     executor.spin_once(timeout_sec=0.05)
 
 
@@ -195,9 +201,13 @@ def run(args) -> dict:
 
     from tsr_msgs_py import topics
 
+    from rclpy.signals import SignalHandlerOptions
+
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     quiet = args.json
-    rclpy.init()
+    _STOP.clear()
+    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     executor = SingleThreadedExecutor()
     children: list[subprocess.Popen] = []
     nodes = []
@@ -283,15 +293,10 @@ def run(args) -> dict:
         out = summarize(mon, model.Params().d, wall, args)
         out["plan_wall_s"] = plan_wall
         return out
-    except Exception as exc:
-        if not rclpy.ok() and not isinstance(exc, Interrupted):
-            raise Interrupted("interrupted by a signal") from exc
-        raise
     finally:
         if recorder is not None:
             from tsr_msgs_py.recorder_node import drain
-            if rclpy.ok():
-                drain(executor, recorder)
+            drain(executor, recorder)
             recorder.close()  # finalize the bag also after a signal
             _progress(f"bag {args.bag} closed: {sum(recorder.counts().values())} messages", quiet)
         for child in children:
@@ -306,6 +311,8 @@ def run(args) -> dict:
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _ros_args(values: dict) -> list[str]:
