@@ -196,6 +196,8 @@ class PlannerConfig:
     refine_safety: float = 0.1  # refinement aims at refine_safety * mesh_tolerance
     refine_ipopt_tol: float = 1e-8  # IPOPT tolerance on meshes before the last; if looser than ipopt_tol, the
     # accepted mesh is polished to ipopt_tol (measured: no gain here, so off by default)
+    replan_blend_s: float = 30.0  # replan guess: the initial-state jump fades out over this time [s]
+    replan_ipopt_tol: float = 1e-8  # IPOPT tolerance of a replan's first (warm) solve
     replan_tolerance_factor: float = 3.0  # a warm replan accepts its first mesh if error <= factor * mesh_tolerance
     max_intervals: int = 120
     # solver
@@ -214,7 +216,7 @@ class PlannerConfig:
         object.__setattr__(self, "xf", _state("xf (final state)", self.xf))
         for name in ("deploy_accel_min", "deploy_accel_max", "thrust_max", "phi_min", "phi_max",
                      "min_tether_length_m", "tf_s", "tf_min_s", "tf_max_s", "time_weight", "deploy_reg_weight",
-                     "deploy_reg_ref", "mesh_grading", "refine_safety", "refine_ipopt_tol", "replan_tolerance_factor", "mesh_tolerance", "ipopt_tol", "max_wall_time_s", "cost_scale"):
+                     "deploy_reg_ref", "mesh_grading", "refine_safety", "refine_ipopt_tol", "replan_ipopt_tol", "replan_tolerance_factor", "replan_blend_s", "mesh_tolerance", "ipopt_tol", "max_wall_time_s", "cost_scale"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         for name in ("mesh_intervals", "mesh_degree", "degree_min", "degree_max", "max_refinements",
                      "max_intervals", "max_iter"):
@@ -638,7 +640,7 @@ def _node_quadrature(mesh: Mesh, tf: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def transfer_guess(prev: CollocationSolution, prev_warm: dict | None, tr: Transcription, tf_new: float, shift: float,
-                   cfg: PlannerConfig, x0, xf):
+                   cfg: PlannerConfig, x0, xf, blend: float = 0.0):
     """Initial point on a new mesh from a previous solution evaluated at t + shift (old clock): primal from its
     polynomials; duals (if available) as densities interpolated in time, so that the defect multipliers
     Lambda_i = w_i lambda(t_i) (LGR costate relation) and bound multipliers nu_i = c_i w_i mu(t_i) carry over
@@ -647,6 +649,10 @@ def transfer_guess(prev: CollocationSolution, prev_warm: dict | None, tr: Transc
     t_new = mesh.node_fractions() * tf_new + shift
     Xg, Ug = prev.evaluate(t_new)
     Ug = np.clip(Ug[:-1], cfg.input_lower, cfg.input_upper)
+    if blend > 0:
+        # fade the jump between the new initial state and the old trajectory out over `blend` s
+        w = np.clip(1.0 - (t_new - t_new[0]) / blend, 0.0, 1.0)[:, None]
+        Xg = Xg + w * (np.asarray(x0) - Xg[0])
     Xg[0], Xg[-1] = x0, xf
     z0 = tr.pack(Xg, Ug, tf_new)
     if prev_warm is None:
@@ -721,7 +727,8 @@ class Planner:
                 # previous solution (shifted by t_offset on the first solve of a replan) on the new nodes
                 shift = t_offset if (warm_ok and first_solve) else 0.0
                 tfg = tf_fixed if not cfg.free_tf else max(prev_sol.tf - shift, 1e-3)
-                z0, lam_x0, lam_g0 = transfer_guess(prev_sol, prev_warm, tr, tfg, shift, cfg, x0, xf)
+                z0, lam_x0, lam_g0 = transfer_guess(prev_sol, prev_warm, tr, tfg, shift, cfg, x0, xf,
+                                                    cfg.replan_blend_s if shift > 0 else 0.0)
                 args["x0"] = np.clip(z0, lbx, ubx)
                 if lam_x0 is not None and cfg.warm_start_duals:
                     args["lam_x0"], args["lam_g0"] = lam_x0, lam_g0
@@ -732,7 +739,10 @@ class Planner:
                 Xg, Ug = initial_guess(cfg, x0, xf, tf_guess, tn)
                 args["x0"] = np.clip(tr.pack(Xg, Ug[:-1], tf_guess), lbx, ubx)
             # intermediate meshes are solved to a looser tolerance; the accepted mesh is polished below
-            solver = tr.solver(warm=use_warm_solver, tol=None if polishing else cfg.refine_ipopt_tol)
+            tol, push = (None if polishing else cfg.refine_ipopt_tol), 1e-5
+            if warm_ok and first_solve:  # measured best: a replan tolerates larger pushes off the bounds
+                tol, push = cfg.replan_ipopt_tol, 1e-4
+            solver = tr.solver(warm=use_warm_solver, tol=tol, push=push)
             first_solve = False
             out = solver(**args)
             stats = solver.stats()

@@ -189,9 +189,10 @@ class Transcription:
         self._solvers = {}
         self.build_time_s = time.perf_counter() - t0
 
-    def solver(self, warm: bool, tol: float | None = None):
-        """IPOPT solver (cold or warm-start options, tolerance tol or the key's), created once per kind."""
-        kind = (warm, tol)
+    def solver(self, warm: bool, tol: float | None = None, push: float = 1e-5):
+        """IPOPT solver (cold, or warm start with bound pushes `push`; tolerance tol or the key's), created once
+        per kind."""
+        kind = (warm, tol, push if warm else None)
         if kind not in self._solvers:
             key_tol, max_iter, max_wall = self.solver_key
             tol = key_tol if tol is None else tol
@@ -204,8 +205,8 @@ class Transcription:
                     "no_nlp_grad": True, "grad_f": self.fn_grad_f, "jac_g": self.fn_jac_g,
                     "hess_lag": self.fn_hess_l}
             if warm:
-                opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
-                             "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+                opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": push,
+                             "ipopt.warm_start_slack_bound_push": push, "ipopt.warm_start_mult_bound_push": push,
                              "ipopt.mu_init": 1e-5})
             t0 = time.perf_counter()
             self._solvers[kind] = ca.nlpsol("lgr_warm" if warm else "lgr_cold", "ipopt", self.nlp, opts)
