@@ -27,6 +27,7 @@ import tsr_msgs_py  # noqa: E402
 from tsr_msgs_py import bag, views  # noqa: E402
 from tsr_msgs_py import topics as T  # noqa: E402
 from tsr_msgs_py.recorder_node import BagRecorder  # noqa: E402
+from conftest import spin_until  # noqa: E402
 
 SRC_DIR = str(Path(tsr_msgs_py.__file__).resolve().parent.parent)
 JS = "sensor_msgs/msg/JointState"
@@ -34,20 +35,8 @@ JS = "sensor_msgs/msg/JointState"
 
 # --- helpers -----------------------------------------------------------------------------------
 @pytest.fixture
-def ctx():
-    c = rclpy.Context()
-    rclpy.init(context=c)
-    yield c
-    rclpy.try_shutdown(context=c)
-
-
-def spin_until(executor, pred, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while not pred():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.01)
-    return True
+def ctx(ros_context):
+    return ros_context
 
 
 def wait_for(pred, timeout=10.0):
@@ -378,8 +367,8 @@ def test_play_republishes_counts_order_and_bytes(ctx, tmp_path, rate):
     node.create_subscription(Clock, T.CLOCK, lambda m: clock.append(m.clock.sec * 10**9 + m.clock.nanosec), 100)
     proc = start_cli("play", str(path), "--rate", rate, "--clock", "--wait-for-subscribers")
     try:
-        spin_until(ex, lambda: len(got) >= len(recorded) or proc.poll() is not None, timeout=30)
-        spin_until(ex, lambda: len(got) >= len(recorded), timeout=3)
+        spin_until(ex, lambda: len(got) >= len(recorded) or proc.poll() is not None, 30)
+        spin_until(ex, lambda: len(got) >= len(recorded), 3)
         rc = proc.wait(timeout=20)
         out, err = proc.communicate()
     finally:

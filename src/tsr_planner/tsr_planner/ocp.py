@@ -28,7 +28,7 @@ import functools
 import math
 import threading
 import time
-from typing import Callable, Sequence
+from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -37,7 +37,7 @@ from tsr_plant import model as tsr_model
 from tsr_plant import scenario
 
 from . import lgr
-from .transcription import INPUT_SCALE, STATE_SCALE, TF_SCALE, Transcription
+from .transcription import INPUT_SCALE, STATE_SCALE, Transcription
 
 N_X, N_U = 6, 4
 # typical magnitudes: l ~ 1e3 m, l_dot ~ 10 m/s, theta ~ 1 rad, theta_dot ~ 1e-2 rad/s, phi, phi_dot ~ 1e-2
@@ -657,7 +657,7 @@ def transfer_guess(prev: CollocationSolution, prev_warm: dict | None, tr: Transc
     z0 = tr.pack(Xg, Ug, tf_new)
     if prev_warm is None:
         return z0, None, None
-    nco, ncn = prev.mesh.n_collocation, mesh.n_collocation
+    nco = prev.mesh.n_collocation
     t_old = prev.node_times[:-1]
     w_old, cw_old = _node_quadrature(prev.mesh, prev.tf)
     w_new, cw_new = _node_quadrature(mesh, tf_new)
