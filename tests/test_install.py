@@ -129,3 +129,17 @@ def test_colcon_builds_the_workspace(tmp_path):
         path = tmp_path / "install" / pkg / "lib" / pkg / exe
         assert path.is_file() and os.access(path, os.X_OK), path
         assert (tmp_path / "install" / pkg / "share/ament_index/resource_index/packages" / pkg).is_file()
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_package_xml_declares_every_ros_package_it_imports(package):
+    import re
+    import xml.etree.ElementTree as ET
+
+    declared = {e.text for e in ET.parse(REPO / "src" / package / "package.xml").getroot() if e.tag.endswith("depend")}
+    share = Path(sys.prefix) / "share"
+    imported = set()
+    for py in (REPO / "src" / package / package).glob("*.py"):
+        imported |= set(re.findall(r"^\s*(?:from|import) ([a-z_0-9]+)", py.read_text(), re.M))
+    ros_packages = {name for name in imported if (share / name / "package.xml").is_file() and name != package}
+    assert ros_packages <= declared, f"{package}/package.xml lacks {sorted(ros_packages - declared)}"

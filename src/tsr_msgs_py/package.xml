@@ -17,6 +17,11 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- mcap, mcap-ros2-support: from PyPI (requirements.txt), no rosdep key -->
   <test_depend>python3-pytest</test_depend>
 
   <export>
