@@ -31,6 +31,8 @@ test: install
 demo: install
 	mkdir -p build/demo
 	$(VENV)/bin/tsr-sil --scenario chapter --deviation --bag build/demo/chapter_closed_loop.mcap
+	$(VENV)/bin/tsr-report build/demo/chapter_closed_loop.mcap --out build/demo/report > /dev/null
+	@echo "figures (Figs. 5.3-5.6) and summary.json in build/demo/report/"
 
 bench: install
 	$(VPY) bench/run.py

@@ -359,7 +359,7 @@ def format_summary(s: dict) -> str:
     lines = [
         f"plan: {s['plan_model']} model, t_f = {s['tf_s']:.1f} s; plant: {s['plant_model']}; "
         f"controller: {s['controller']} ({s['gain_schedule']} gains); deviation: {s['deviation']}",
-        f"final error to capture point: C {s['final_error_C_m']:.3f} m, B {s['final_error_B_m']:.3f} m",
+        f"final error to capture point: C {s['final_error_C_m'] * 1e3:.1f} mm, B {s['final_error_B_m']:.3f} m",
     ]
     if "max_error_l" in s:
         lines.append(f"tracking error max / rms: l {s['max_error_l']:.4f} / {s['rms_error_l']:.4f} m, "
