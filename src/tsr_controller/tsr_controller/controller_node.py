@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from tsr_msgs_py import topics
@@ -79,7 +80,8 @@ class ControllerNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, topics.STATE, self._on_state, topics.STATE_QOS)
         self.create_subscription(JointTrajectory, topics.TRAJECTORY, self._on_trajectory, topics.TRAJECTORY_QOS)
-        self.create_timer(0.5, self._check_stale)
+        # staleness is judged in wall time: with use_sim_time a stopped /clock must not hide it
+        self.create_timer(0.5, self._check_stale, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.trajectory: Trajectory | None = None
         self.mode = "starting"  # until the first state
         self.last_state_t: float | None = None

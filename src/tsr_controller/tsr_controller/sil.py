@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def controller_overrides(kind: str, schedule: str, rate: float) -> dict:
     """Parameters of the controller node for a --controller choice."""
-    values = {"gain_schedule": schedule, "control_period_s": 1.0 / rate}
+    values = {"gain_schedule": schedule, "control_period_s": 1.0 / rate, "use_sim_time": True}
     if kind in ("coordinated", "traditional"):
         values["mode"] = kind
     elif kind == "open-loop":
@@ -137,7 +137,7 @@ def plant_values(args, tf: float) -> dict:
 
 
 def planner_values(args) -> dict:
-    values = {"model": args.model}
+    values = {"model": args.model, "use_sim_time": True}
     if args.tf is not None:
         values.update(free_tf=False, tf_s=float(args.tf))
     return values
