@@ -143,3 +143,23 @@ def test_package_xml_declares_every_ros_package_it_imports(package):
         imported |= set(re.findall(r"^\s*(?:from|import) ([a-z_0-9]+)", py.read_text(), re.M))
     ros_packages = {name for name in imported if (share / name / "package.xml").is_file() and name != package}
     assert ros_packages <= declared, f"{package}/package.xml lacks {sorted(ros_packages - declared)}"
+
+
+@pytest.mark.parametrize("package, module, table, yaml_name", [
+    ("tsr_plant", "tsr_plant.plant_node", "PARAMS", "plant.yaml"),
+    ("tsr_controller", "tsr_controller.controller_node", "PARAMS", "controller.yaml"),
+    ("tsr_planner", "tsr_planner.planner_node", "PARAMETERS", "planner.yaml"),
+])
+def test_installed_yaml_files_match_the_declared_parameters(package, module, table, yaml_name):
+    import importlib
+
+    import yaml
+    from ament_index_python.packages import get_package_share_directory
+
+    data = yaml.safe_load((Path(get_package_share_directory(package)) / "config" / yaml_name).read_text())
+    (values,) = [v["ros__parameters"] for v in data.values()]
+    specs = getattr(importlib.import_module(module), table)
+    defaults = {s.name: s.default for s in specs} if hasattr(specs[0], "name") else {s[0]: s[1] for s in specs}
+    assert set(values) == set(defaults)
+    for name, value in values.items():
+        assert value == pytest.approx(defaults[name]) if isinstance(value, float) else value == defaults[name], name

@@ -1,0 +1,25 @@
+# Controller node parameters (installed to share/tsr_controller/config/controller.yaml). Use with
+#   ros2 run tsr_controller controller_node --ros-args --params-file <prefix>/share/tsr_controller/config/controller.yaml
+/**:
+  ros__parameters:
+    mode: coordinated             # coordinated (attitude decoupling) | traditional (separate loops)
+    gain_schedule: scheduled      # scheduled (theta gains x m* l) | constant (the chapter's)
+    k_pl: 0.25                    # tether length P gain [1/s^2]
+    k_dl: 1.0                     # tether length D gain [1/s]
+    k_pth_scheduled: 0.04         # omega_theta^2 [1/s^2] (omega_theta = 0.2 rad/s)
+    k_dth_scheduled: 0.4          # 2 zeta omega_theta [1/s] (zeta = 1)
+    k_pth_constant: 0.5           # [N/rad]
+    k_dth_constant: 5.0           # [N s/rad]
+    k_pph: 1.4                    # attitude P gain [N/rad]
+    k_dph: 2.8                    # attitude D gain [N s/rad]
+    m_B: 2.0                      # robot mass [kg], for schedule and decoupling
+    mu: 0.0045                    # tether line density [kg/m]
+    d: 0.3                        # |CB| [m]
+    d_M: 0.2                      # attitude thruster arm [m]
+    deploy_accel_min: -0.2        # saturation [m/s^2]
+    deploy_accel_max: 0.1
+    thrust_max: 0.2               # saturation |F| [N]
+    control_period_s: 0.1         # the command is held this long; u* taken at mid-period
+    safe_deploy_accel: 0.0        # safe command: zero thrust, this deploy acceleration (0: constant rate)
+    stale_timeout_s: 2.0          # wall time without a state before "stale"
+    diagnostics_period_s: 5.0     # simulated time between diagnostics
