@@ -137,3 +137,16 @@ def test_rk4_stepper_agrees_with_adaptive_integration():
         xa, xb = rk4.step(xa, u), cvodes.step(xb, u)
     assert abs(xa[0] - xb[0]) < 1e-6
     np.testing.assert_allclose(xa[2:], xb[2:], atol=1e-6)
+
+
+def test_tether_tension_of_a_steady_rotation_and_of_braking():
+    # no orbit, no thrust, length held, robot aligned with the tether: a rigid rotation
+    tension, shear = model.tether_force_at_C([50.0, 0.0, 0.3, 0.02, 0.3, 0.02], [0, 0, 0, 0], omega=0.0)
+    assert tension == pytest.approx(2.0 * (50.0 + 0.3) * 0.02**2, rel=1e-9)  # m_B (l + d) theta_dot^2
+    assert shear == pytest.approx(0.0, abs=1e-12)
+    # braking the deployment pulls: tension = -m_B l_ddot
+    tension, _ = model.tether_force_at_C([50.0, 5.0, 0.0, 0.0, 0.0, 0.0], [-0.1, 0, 0, 0], omega=0.0)
+    assert tension == pytest.approx(0.2, rel=1e-9)
+    # accelerating it outward with nothing pushing the robot: the tether would have to push (slack)
+    tension, _ = model.tether_force_at_C([50.0, 5.0, 0.0, 0.0, 0.0, 0.0], [0.1, 0, 0, 0], omega=0.0)
+    assert tension < 0

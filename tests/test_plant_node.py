@@ -159,3 +159,16 @@ def test_free_running_as_fast_as_possible_and_terminal_status(ros_context):
     assert spin_until(ex, lambda: bool(got), 10)
     assert got[-1].message.startswith("finished at t=2.000")
     ex.shutdown()
+
+
+def test_slack_tether_is_reported(ros_context):
+    # accelerating the deployment outward with no thrust: the straight tether would have to push
+    plant, ex, log, _ = make_graph(ros_context, lambda s: Command(s.t, [0.1, 0.0, 0.0, 0.0]).to_msg(),
+                                   [Parameter("end_time_s", value=1.0)])
+    plant.start()
+    assert spin_until(ex, lambda: any(s.message == "finished" for s in log["diag"]), 30)
+    assert plant.plant.slack_steps == 10 and plant.plant.min_tension < 0
+    assert any("slack" in s.message for s in log["diag"])
+    last = diagnostic_values([s for s in log["diag"] if s.name == "tsr_plant"][-1])
+    assert float(last["min_tether_tension_N"]) < 0 and last["slack_steps"] == "10"
+    ex.shutdown()

@@ -114,6 +114,10 @@ def summarize(mon: Monitor, d: float, wall_s: float, args) -> dict:
     applied = np.array(sorted(mon.applied, key=lambda r: r[0]))
     n = min(len(states) - 1, len(applied))
     out = metrics.summary(states[:, 0], states[:, 1:], applied[:n, 1:], d, mon.trajectory)
+    tension = np.array([model.tether_force_at_C(x, u, args.plant_model)[0]
+                        for x, u in zip(states[:n, 1:], applied[:n, 1:])])
+    out["min_tether_tension_N"] = float(tension.min())
+    out["slack_percent"] = 100.0 * float(np.mean(tension < 0))
     traj = mon.trajectory
     out.update({
         "scenario": args.scenario, "deviation": bool(args.deviation),
@@ -370,6 +374,8 @@ def format_summary(s: dict) -> str:
                  f" J = {f['J']:.4f} N^2 s")
     sat = ", ".join(f"{k} {v:.1f}%" for k, v in s["saturation_percent"].items())
     lines.append(f"saturation: {sat}")
+    lines.append(f"tether tension at C: min {s['min_tether_tension_N']:.4f} N, slack (< 0) {s['slack_percent']:.1f}% "
+                 "of the periods")
     lines.append(f"wall {s['wall_s']:.2f} s, real-time factor {s['real_time_factor']:.0f}x, "
                  f"{s['steps_per_s']:.0f} steps/s")
     if s.get("bag"):

@@ -213,3 +213,31 @@ def angular_momentum(x, variant: str = "coupled", **params) -> float:
     return (mu * l**3 / 3 * th_dot
             + p.m_B * (l**2 * th_dot + l * p.d * (th_dot + ph_dot) * c - p.d * l_dot * s + p.d**2 * ph_dot)
             + p.I_B * ph_dot)
+
+
+@functools.lru_cache(maxsize=None)
+def tether_force(variant: str = "coupled") -> ca.Function:
+    """casadi.Function (x, u, p) -> [tension, shear] of the tether at C [N], from Newton's law for the robot
+    in the CW frame: the tether acts on it with f = m_B A_B - F (A_B: CW maneuvering acceleration of B).
+    tension = -f.e (> 0 taut; < 0 the straight tether would have to push: slack); shear = f.e_theta (what the
+    straight-line shape implies; a real string carries none)."""
+    x, u, p = ca.SX.sym("x", 6), ca.SX.sym("u", 4), ca.SX.sym("p", 6)
+    l, l_dot, th, th_dot, ph, ph_dot = (x[i] for i in range(6))
+    m_b, d, w = p[0], p[3], p[5]
+    th_ddot, ph_ddot = _accelerations(x, u, p, check_variant(variant))
+    e, e_th = ca.vertcat(ca.cos(th), -ca.sin(th)), ca.vertcat(-ca.sin(th), -ca.cos(th))
+    b, b_ph = ca.vertcat(ca.cos(ph), -ca.sin(ph)), ca.vertcat(-ca.sin(ph), -ca.cos(ph))
+    r = l * e + d * b
+    v = l_dot * e + l * th_dot * e_th + d * ph_dot * b_ph
+    acc = (u[0] - l * th_dot**2) * e + (2 * l_dot * th_dot + l * th_ddot) * e_th + d * (ph_ddot * b_ph - ph_dot**2 * b)
+    a_cw = ca.vertcat(acc[0] - 2 * w * v[1], acc[1] + 2 * w * v[0] - 3 * w**2 * r[1])
+    thrust = ca.vertcat(u[1] * ca.cos(ph) + u[2] * ca.sin(ph), -u[1] * ca.sin(ph) + u[2] * ca.cos(ph))
+    f = m_b * a_cw - thrust
+    return ca.Function(f"tether_force_{variant}", [x, u, p], [ca.vertcat(-ca.dot(f, e), ca.dot(f, e_th))],
+                       ["x", "u", "p"], ["tension_shear"])
+
+
+def tether_force_at_C(x, u, variant: str = "coupled", **params) -> tuple[float, float]:
+    """(tension, shear) of the tether at C [N]; see `tether_force`."""
+    out = np.asarray(tether_force(variant)(_as_vector(x, 6, "x"), _as_vector(u, 4, "u"), _params(params).vector()))
+    return float(out[0, 0]), float(out[1, 0])

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from . import model, scenario
-from .integrator import INTEGRATORS, Stepper
+from .integrator import INTEGRATORS, Stepper, tether_force_evaluator
 
 TIMING_MODES = ("lockstep", "free")
 
@@ -65,6 +65,10 @@ class Plant:
         self.x = np.asarray(config.initial_state, dtype=float).copy()
         self.k = 0
         self.saturated_steps = np.zeros(4, dtype=int)
+        self.tension = math.nan  # tether tension at C at the start of the last period [N]
+        self.min_tension = math.inf
+        self.slack_steps = 0  # periods that began with tension < 0 (the straight-tether model is violated)
+        self._tether_force = tether_force_evaluator(config.variant, config.params)
         self._lower, self._upper = config.limits.lower, config.limits.upper
 
     @property
@@ -90,6 +94,9 @@ class Plant:
         """One control period under u (saturated first); returns (applied u, saturation mask)."""
         applied, mask = self.saturate(u)
         self.saturated_steps += mask
+        self.tension = self._tether_force(self.x, applied)[0]
+        self.min_tension = min(self.min_tension, self.tension)
+        self.slack_steps += self.tension < 0
         x_next = self._stepper.step(self.x, applied)
         if not np.all(np.isfinite(x_next)):
             raise FloatingPointError(f"integration diverged at t={self.t:.3f} s from x={self.x.tolist()}")

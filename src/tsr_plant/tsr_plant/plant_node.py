@@ -215,6 +215,11 @@ class PlantNode(Node):
         self.applied_pub.publish(Command(self.plant.t - self.config.control_period_s, applied).to_msg())
         if mask.any():
             self.last_error = f"input saturated on {[n for n, m in zip(model.INPUT_NAMES, mask) if m]}"
+        if self.plant.slack_steps == 1 and self.plant.tension < 0:
+            reason = (f"tether tension {self.plant.tension:.4f} N < 0 at t={self.plant.t:.1f} s: the straight "
+                      "tether would have to push (slack)")
+            self.get_logger().warning(reason)
+            self._publish_diagnostics(DIAG_WARN, reason)
         self._publish_state()
         if self.plant.finished:
             self.done = True
@@ -265,6 +270,8 @@ class PlantNode(Node):
                   "model_variant": self.config.variant, "timing_mode": self.config.timing_mode}
         for name, n in zip(model.INPUT_NAMES, plant.saturated_steps):
             values[f"saturated_steps_{name}"] = int(n)
+        values.update(tether_tension_N=plant.tension, min_tether_tension_N=plant.min_tension,
+                      slack_steps=int(plant.slack_steps))
         status = make_diagnostic_status("tsr_plant", level, message, values)
         self.diag_pub.publish(make_diagnostic_array(plant.t, [status]))
 
