@@ -42,3 +42,25 @@ def test_signal_finalizes_the_bag(tmp_path, saved_plan, sig):
     counts = {t["topic"]: t["count"] for t in summary["topics"]}
     assert counts[topics.STATE] > 10 and counts[topics.COMMAND] > 10
     assert os.path.getsize(bag) > 0
+
+
+def test_sigkill_with_default_settings_leaves_the_completed_chunks_readable(tmp_path, saved_plan):
+    from tsr_msgs_py.bag import recover
+
+    bag = tmp_path / "killed.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "tsr_controller.sil", "--plan", str(saved_plan), "--bag", str(bag),
+                             "--rate", "20"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 60
+    seen = 0
+    while seen < 2 and time.monotonic() < deadline:  # two progress lines: > 2 s of recording
+        line = proc.stdout.readline()
+        if not line and proc.poll() is not None:
+            break
+        seen += "t =" in line
+    proc.kill()
+    proc.wait(timeout=30)
+    assert not info(bag)["has_summary"]
+    fixed = tmp_path / "fixed.mcap"
+    recover(bag, fixed)
+    counts = {t["topic"]: t["count"] for t in info(fixed)["topics"]}
+    assert counts.get(topics.STATE, 0) > 100

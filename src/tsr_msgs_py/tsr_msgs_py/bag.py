@@ -21,6 +21,7 @@ import os
 import re
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Iterable, Iterator, Mapping
 
@@ -218,6 +219,9 @@ class _FlushingFile:
     def tell(self) -> int:
         return self._fh.tell()
 
+    def flush(self) -> None:
+        self._fh.flush()
+
     def close(self) -> None:
         self._fh.close()
 
@@ -236,7 +240,9 @@ class BagWriter:
     """Write raw CDR messages to a rosbag2-compatible MCAP file. Thread-safe; call close()."""
 
     def __init__(self, path, compression: str = "zstd", chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 custom_data: Mapping[str, str] | None = None):
+                 custom_data: Mapping[str, str] | None = None, chunk_interval_s: float = 1.0):
+        """chunk_interval_s: a chunk is also closed (and so survives a SIGKILL) when it is older than this
+        in wall time, so a killed slow or short run loses at most that much; 0 disables it."""
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE,
                 None: CompressionType.NONE}
         if compression not in comp:
@@ -258,6 +264,8 @@ class BagWriter:
         self._start_ns: int | None = None
         self._end_ns: int | None = None
         self._custom = {str(k): str(v) for k, v in (custom_data or {}).items()}
+        self._chunk_interval_s = float(chunk_interval_s)
+        self._chunk_started: float | None = None
         self.closed = False
 
     # topics
@@ -309,6 +317,13 @@ class BagWriter:
             self._writer.add_message(info.channel_id, log_time=log_time_ns, data=bytes(data),
                                      publish_time=pub, sequence=int(sequence) & 0xFFFFFFFF)
             info.count += 1
+            if self._chunk_interval_s > 0:
+                now = time.monotonic()
+                if self._chunk_started is None:
+                    self._chunk_started = now
+                elif now - self._chunk_started >= self._chunk_interval_s:
+                    self._writer.flush()  # close the chunk in progress: it is on disk from now on
+                    self._chunk_started = None
             self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
             self._end_ns = log_time_ns if self._end_ns is None else max(self._end_ns, log_time_ns)
 
