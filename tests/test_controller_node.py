@@ -101,3 +101,16 @@ def test_bad_trajectory_and_bad_parameters_are_refused(ros_context):
     res = ctrl.set_parameters([Parameter("deploy_accel_min", value=1.0)])[0]
     assert not res.successful and "min" in res.reason
     ex.shutdown()
+
+
+def test_absurd_but_finite_states_give_the_safe_command_and_the_node_keeps_going(ros_context):
+    ctrl, ex, io = make(ros_context)
+    io["traj"].publish(simulated_reference(30.0).to_msg())
+    assert spin_until(ex, lambda: ctrl.trajectory is not None)
+    for t, x in ((1.0, [1e200, 10, 0, 0, 0, 0]), (1.1, [-5.0, 10, 0, 0, 0, 0]), (1.2, [0.0, 10, 0, 0, 0, 0])):
+        cmd = send_state(ex, io, t, np.array(x))
+        assert cmd.t == t and np.array_equal(cmd.u, [0, 0, 0, 0]) and ctrl.mode == "invalid_state"
+    assert any("tether length" in s.message for s in io["diag"] if s.level == b"\x02")
+    send_state(ex, io, 1.3, np.array([14.0, 10, 0, 0, 0, 0]))
+    assert ctrl.mode == "tracking"
+    ex.shutdown()

@@ -28,6 +28,7 @@ from tsr_plant import model, scenario
 from .control_law import CONSTANT_GAINS, MODES, SCHEDULED_GAINS, SCHEDULES, Gains, TrackingController
 
 _S, _C = SCHEDULED_GAINS, CONSTANT_GAINS
+MAX_TETHER_LENGTH_M = 1e6  # a state beyond this is not a TSR state: safe command
 PARAMS = [
     ParamSpec("mode", "coordinated", "coordinated (decoupled attitude) or traditional (separate loops)",
               choices=MODES),
@@ -129,13 +130,22 @@ class ControllerNode(Node):
         self._last_state_wall = time.monotonic()
         try:
             state = State.from_msg(msg)
-        except ValidationError as exc:
-            t = stamp_to_seconds(msg.header.stamp)
-            self.last_problem = f"invalid state: {exc}"
-            self._set_mode("invalid_state", DIAG_ERROR, self.last_problem)
-            self._diagnose(DIAG_ERROR, self.last_problem, force=True)
-            self._publish(t, self.safe_command())
-            return
+            if not 0.0 < state.x[0] < MAX_TETHER_LENGTH_M:
+                raise ValidationError(f"state: tether length {state.x[0]} m outside (0, {MAX_TETHER_LENGTH_M:g}) m")
+            self._track(state)
+        except (ValidationError, ArithmeticError) as exc:
+            self._invalid(stamp_to_seconds(msg.header.stamp), f"invalid state: {exc}")
+        except Exception as exc:  # never let one message take the node down
+            self.get_logger().error(f"unexpected error on a state message: {exc!r}")
+            self._invalid(stamp_to_seconds(msg.header.stamp), f"error on state: {exc!r}")
+
+    def _invalid(self, t: float, problem: str) -> None:
+        self.last_problem = problem
+        self._set_mode("invalid_state", DIAG_ERROR, problem)
+        self._diagnose(DIAG_ERROR, problem, force=True)
+        self._publish(t, self.safe_command())
+
+    def _track(self, state: State) -> None:
         self.last_state_t = state.t
         traj = self.trajectory
         if traj is None:
@@ -152,6 +162,8 @@ class ControllerNode(Node):
             # u* at the middle of the hold period: second-order accurate zero-order hold
             _, u_ref = traj.sample(min(tau + 0.5 * self._values["control_period_s"], traj.t[-1]))
         out = self.law.command(state.x, x_ref, u_ref)
+        if not np.all(np.isfinite(out.u)):
+            raise ArithmeticError(f"non-finite command {out.u.tolist()} for state {state.x.tolist()}")
         self.saturated += out.saturated
         self.last_error = out.error
         self._publish(state.t, out.u)
