@@ -8,7 +8,7 @@ PKG_FILES := $(shell find src -type f -not -path '*/__pycache__/*' -not -path '*
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_LOG_DIR ?= $(abspath build/ros_log)
-ROS_DOMAIN_ID ?= $(shell echo $$(( ($$$$ % 50) + 100 )))
+ROS_DOMAIN_ID ?= $(shell echo $$(( ($$$$ % 45) + 10 )))
 export ROS_DOMAIN_ID
 
 .PHONY: install test demo bench clean

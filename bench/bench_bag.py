@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("ROS_DOMAIN_ID", str(200 + os.getpid() % 30))
+os.environ.setdefault("ROS_DOMAIN_ID", str(55 + os.getpid() % 45))
 os.environ.setdefault("ROS_LOG_DIR", os.path.join(tempfile.gettempdir(), "tsr_bench_bag_log"))
 
 import numpy as np  # noqa: E402

@@ -45,7 +45,7 @@ def plant_node_steps_per_second(end_time=200.0):
     from tsr_msgs_py.views import Command, State
     from tsr_plant.plant_node import PlantNode
 
-    os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
+    os.environ.setdefault("ROS_DOMAIN_ID", str(55 + os.getpid() % 45))
     rclpy.init()
     out = {}
     for mode in ("free", "lockstep"):

@@ -7,7 +7,7 @@ from tsr_controller import sil
 
 
 def main():
-    os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
+    os.environ.setdefault("ROS_DOMAIN_ID", str(55 + os.getpid() % 45))
     for processes in (False, True):
         rtf, sps, wall = [], [], []
         for _ in range(3):

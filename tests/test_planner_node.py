@@ -4,7 +4,6 @@ import threading
 import time
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
 os.environ.setdefault("ROS_LOG_DIR", "/tmp/roslog_planner")
 
 import math  # noqa: E402

@@ -3,7 +3,6 @@ import os
 import tempfile
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("ROS_DOMAIN_ID", str(200 + os.getpid() % 30))
 os.environ.setdefault("ROS_LOG_DIR", os.path.join(tempfile.gettempdir(), f"tsr_bag_test_log_{os.getpid()}"))
 
 import json  # noqa: E402

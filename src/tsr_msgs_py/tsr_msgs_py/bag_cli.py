@@ -8,6 +8,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import math
 import json
 import signal
 import sys
@@ -46,8 +48,8 @@ def play(path, rate: float = 1.0, topics=None, clock: bool = False, clock_hz: fl
     from rclpy.duration import Duration
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    if rate < 0:
-        raise BagError(f"play: rate must be >= 0, got {rate}")
+    if not (math.isfinite(rate) and rate >= 0):
+        raise BagError(f"play: rate must be a finite number >= 0 (0: as fast as possible), got {rate}")
     d = info(path)
     wanted = set(topics) if topics else None
     selected = [t for t in d["topics"] if wanted is None or t["topic"] in wanted]
@@ -138,6 +140,7 @@ def _cmd_play(args) -> int:
 
     stop = []
     old = {s: signal.signal(s, lambda n, f: stop.append(n)) for s in (signal.SIGINT, signal.SIGTERM)}
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         counts = play(args.bag, rate=args.rate, topics=args.topics, clock=args.clock, clock_hz=args.clock_hz,

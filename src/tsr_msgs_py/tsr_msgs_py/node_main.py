@@ -9,6 +9,9 @@ def spin_node(make_node: Callable, program: str, refused: tuple[type[Exception],
               argv=None, on_stop: Callable | None = None) -> int:
     """Run one node on a SingleThreadedExecutor until SIGINT/SIGTERM; exit code 2 if the node
     refuses its parameters (the reason goes to stderr)."""
+    import os
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # before rclpy loads the RMW
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 

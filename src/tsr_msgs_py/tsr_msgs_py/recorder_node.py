@@ -10,6 +10,7 @@ SIGINT / SIGTERM finalize the file.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
@@ -203,6 +204,7 @@ def run(args) -> int:
         stop.append(signum)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     rec = None
     try:
