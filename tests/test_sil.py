@@ -27,6 +27,7 @@ def test_closed_loop_from_the_chapter_deviations_converges(closed_loop):
     assert s["settling_time_s"] < 0.5 * s["tf_s"]
     assert s["plan"]["status"] == "success"
     assert s["steps"] == round(s["tf_s"] * 10)
+    assert s["lockstep_timeouts"] == 0 and s["rejected_commands"] == 0  # a clean lockstep run
     json.dumps(s)  # the summary is plain JSON
 
 
@@ -46,4 +47,5 @@ def test_plan_flown_open_loop_on_its_own_model_ends_near_the_capture_point():
 def test_saturation_from_a_large_deviation_is_handled():
     s = run("--deviation", "--deviation-length", "5.0")
     assert s["saturation_percent"]["l_ddot0"] > 0.0
+    assert s["controller_clipped_percent"]["l_ddot0"] > 0.0
     assert s["final_error_C_m"] < 0.5

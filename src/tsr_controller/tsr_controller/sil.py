@@ -81,7 +81,14 @@ class Monitor:
         node.create_subscription(DiagnosticArray, topics.PLANT_STATUS,
                                  lambda m: self.plant_status.extend(m.status), topics.STATUS_QOS)
         node.create_subscription(DiagnosticArray, topics.PLANNER_STATUS, self._on_plan_status, topics.STATUS_QOS)
+        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, 1000)
         self.plan_info: dict = {}
+        self.diagnostics: dict[str, dict] = {}  # last values per status name (tsr_plant, tsr_controller)
+
+    def _on_diagnostics(self, msg):
+        from tsr_msgs_py.views import diagnostic_values
+        for status in msg.status:
+            self.diagnostics[status.name] = diagnostic_values(status)
 
     def _on_plan_status(self, msg):
         from tsr_msgs_py.views import diagnostic_values
@@ -116,6 +123,13 @@ def summarize(mon: Monitor, d: float, wall_s: float, args) -> dict:
     out = metrics.summary(states[:, 0], states[:, 1:], applied[:n, 1:], d, mon.trajectory)
     tension = np.array([model.tether_force_at_C(x, u, args.plant_model)[0]
                         for x, u in zip(states[:n, 1:], applied[:n, 1:])])
+    plant_diag = mon.diagnostics.get("tsr_plant", {})
+    ctrl_diag = mon.diagnostics.get("tsr_controller", {})
+    out["lockstep_timeouts"] = int(plant_diag.get("lockstep_timeouts", -1))
+    out["rejected_commands"] = int(plant_diag.get("rejected_commands", -1))
+    # periods at which the controller clipped its own output (not just a planned input on a bound)
+    out["controller_clipped_percent"] = {
+        name: 100.0 * int(ctrl_diag.get(f"saturated_steps_{name}", 0)) / max(1, n) for name in model.INPUT_NAMES}
     out["min_tether_tension_N"] = float(tension.min())
     out["slack_percent"] = 100.0 * float(np.mean(tension < 0))
     traj = mon.trajectory
@@ -373,7 +387,10 @@ def format_summary(s: dict) -> str:
     lines.append(f"fuel: F_Bx {f['F_Bx']:.3f}, F_Bz {f['F_Bz']:.3f}, F_M {f['F_M']:.3f}, total {f['total']:.3f} N s;"
                  f" J = {f['J']:.4f} N^2 s")
     sat = ", ".join(f"{k} {v:.1f}%" for k, v in s["saturation_percent"].items())
-    lines.append(f"saturation: {sat}")
+    clipped = ", ".join(f"{k} {v:.1f}%" for k, v in s["controller_clipped_percent"].items())
+    lines.append(f"saturation (applied input on a limit): {sat}; clipped by the controller: {clipped}")
+    if s["lockstep_timeouts"] or s["rejected_commands"]:
+        lines.append(f"WARNING: {s['lockstep_timeouts']} lockstep timeouts, {s['rejected_commands']} rejected commands")
     lines.append(f"tether tension at C: min {s['min_tether_tension_N']:.4f} N, slack (< 0) {s['slack_percent']:.1f}% "
                  "of the periods")
     lines.append(f"wall {s['wall_s']:.2f} s, real-time factor {s['real_time_factor']:.0f}x, "

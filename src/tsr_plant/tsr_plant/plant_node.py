@@ -128,9 +128,13 @@ class PlantNode(Node):
             config_from_values(proposed)
         except (model.ModelError, TypeError, KeyError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        if self.running and any(p.name not in ("publish_visualization", "diagnostics_period_s",
-                                               "real_time_factor", "lockstep_timeout_s") for p in params):
-            return SetParametersResult(successful=False, reason="the model and scenario are fixed while running")
+        if self.done:
+            return SetParametersResult(successful=False, reason="the run has finished; start a new plant node")
+        if self.running and any(p.name not in ("publish_visualization", "diagnostics_period_s", "lockstep_timeout_s")
+                                for p in params):
+            return SetParametersResult(successful=False,
+                                       reason="only publish_visualization, diagnostics_period_s and "
+                                              "lockstep_timeout_s can change while running")
         self._values = proposed
         self.config = config_from_values(proposed)
         if not self.running:
