@@ -8,8 +8,8 @@
     k_dl: 1.0                     # tether length D gain [1/s]
     k_pth_scheduled: 0.04         # omega_theta^2 [1/s^2] (omega_theta = 0.2 rad/s)
     k_dth_scheduled: 0.4          # 2 zeta omega_theta [1/s] (zeta = 1)
-    k_pth_constant: 0.5           # [N/rad]
-    k_dth_constant: 5.0           # [N s/rad]
+    k_pth_constant: 20.0          # [N/rad]
+    k_dth_constant: 35.0          # [N s/rad]
     k_pph: 1.4                    # attitude P gain [N/rad]
     k_dph: 2.8                    # attitude D gain [N s/rad]
     m_B: 2.0                      # robot mass [kg], for schedule and decoupling

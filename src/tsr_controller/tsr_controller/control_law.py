@@ -44,8 +44,9 @@ class Gains:
                 raise ValueError(f"gain {f.name}={v} must be finite and >= 0 (signs are in the law)")
 
 
-# Constant gains: the largest theta gains that stay stable with a 0.1 s period at l = 1 m (m* l = 2 kg m).
-CONSTANT_GAINS = Gains(k_pth=0.5, k_dth=5.0)
+# Constant gains (the chapter's structure), tuned on the chapter scenario: stiffer ones clip the thrust
+# early and disturb the attitude, softer ones are too slow once the tether is long.
+CONSTANT_GAINS = Gains(k_pth=20.0, k_dth=35.0)
 SCHEDULED_GAINS = Gains(k_pth=0.04, k_dth=0.4)  # omega_theta = 0.2 rad/s, zeta = 1
 
 
