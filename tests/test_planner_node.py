@@ -154,3 +154,22 @@ def test_bad_requests_fail_with_reason_and_keep_the_last_trajectory(graph):
     assert not resp.success and "non-finite" in resp.message
     after = graph.latched(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)[0]
     assert after.header.stamp == before.header.stamp and len(after.points) == len(before.points)
+
+
+def test_min_tether_tension_parameter(graph):
+    from tsr_planner.planner_node import config_from_values
+
+    assert graph.node.get_parameter("min_tether_tension_N").value == -1.0  # off
+    assert graph.node.describe_parameter("min_tether_tension_N").floating_point_range[0].from_value == -1.0
+    assert config_from_values(graph.node._values()).min_tether_tension_N is None
+    assert config_from_values({"min_tether_tension_N": 0.01}).min_tether_tension_N == 0.01
+    assert config_from_values({"min_tether_tension_N": 0.0}).tension_constrained
+    assert not graph.node.set_parameters([Parameter("min_tether_tension_N", value=50.0)])[0].successful  # range
+    assert graph.node.set_parameters([Parameter("min_tether_tension_N", value=0.0)])[0].successful
+    try:
+        resp = graph.call(graph.plan)
+        assert resp.success, resp.message
+        assert graph.node._last.config.min_tether_tension_N == 0.0
+        assert graph.node._last.trajectory.info["tension_min_at_nodes_N"] >= -1e-6
+    finally:
+        graph.node.set_parameters([Parameter("min_tether_tension_N", value=-1.0)])

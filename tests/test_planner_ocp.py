@@ -40,10 +40,11 @@ def test_lgr_quadrature_differentiation_integration_exact_on_polynomials(n):
     assert np.allclose(lgr.integration_matrix(n) @ tau ** (n - 1), (s[1:] ** n - (-1) ** n) / n, atol=1e-12)
 
 
-@pytest.mark.parametrize("free_tf", [False, True])
-def test_structured_derivatives_equal_casadi_ad_of_the_plain_nlp(free_tf):
+@pytest.mark.parametrize("free_tf,tension", [(False, False), (True, False), (False, True), (True, True)])
+def test_structured_derivatives_equal_casadi_ad_of_the_plain_nlp(free_tf, tension):
     mesh = ocp.Mesh((0.2, 0.5, 0.3), (3, 5, 4))
-    tr = tx.Transcription(mesh, "coupled", free_tf, (1e-8, 100, 10.0))
+    tr = tx.Transcription(mesh, "coupled", free_tf, (1e-8, 100, 10.0), tension=tension)
+    assert tr.n_con == 6 * mesh.n_collocation + (mesh.n_collocation if tension else 0)
     ref = tx.reference_nlp(tr)
     z, p = ref["x"], ref["p"]
     lam_f, lam_g = ca.SX.sym("lf"), ca.SX.sym("lg", tr.n_con)
@@ -60,10 +61,20 @@ def test_structured_derivatives_equal_casadi_ad_of_the_plain_nlp(free_tf):
     _, g1 = tr.fn_grad_f(zz, pp)
     _, j1 = tr.fn_jac_g(zz, pp)
     h1 = tr.fn_hess_l(zz, pp, lf, lg)
-    for mine, theirs in ((g1, grad(zz, pp)), (j1, jac(zz, pp)), (h1, hess(zz, pp, lf, lg))):
+    pairs = [(g1, grad(zz, pp)), (j1, jac(zz, pp)), (h1, hess(zz, pp, lf, lg))]
+    if tension:
+        # the tension rows on their own scale: their Jacobian rows, and the Hessian of their multipliers alone
+        nd = tr.n_defects
+        g_val, _ = tr.fn_jac_g(zz, pp)
+        t_ref = np.asarray(ca.Function("T", [z, p], [ref["g"][nd:]])(zz, pp)).ravel()
+        assert np.max(np.abs(np.asarray(g_val).ravel()[nd:] - t_ref)) <= 1e-12 * max(1.0, np.max(np.abs(t_ref)))
+        lt = np.concatenate([np.zeros(nd), rng.normal(size=tr.nc)])
+        pairs += [(ca.densify(j1)[nd:, :], ca.densify(jac(zz, pp))[nd:, :]),
+                  (tr.fn_hess_l(zz, pp, 0.0, lt), hess(zz, pp, 0.0, lt))]
+    for mine, theirs in pairs:
         mine, theirs = np.array(ca.densify(mine)), np.array(ca.densify(theirs))
+        assert np.max(np.abs(theirs)) > 0  # not trivially zero
         assert np.max(np.abs(mine - theirs)) <= 1e-12 * max(1.0, np.max(np.abs(theirs)))
-    assert np.max(np.abs(np.array(ca.densify(h1)))) > 0  # not trivially zero
 
 
 # ---------------------------------------------------------------------------------- solutions
@@ -166,6 +177,69 @@ def test_deploy_acceleration_is_smooth_decelerate_keep_decelerate(plans):
     assert a[(t > 190) & (t < 215)].min() < -0.07
 
 
+# ----------------------------------------------------------------------- tether tension constraint
+@pytest.fixture(scope="module")
+def taut_plan():
+    """Coupled default plan with the tether kept taut: tension at C >= 0 N at every collocation point."""
+    return ocp.Planner(ocp.PlannerConfig(min_tether_tension_N=0.0)).plan()
+
+
+def test_tension_constraint_keeps_the_tether_taut_at_some_fuel_cost(plans, taut_plan):
+    free, res = plans("coupled"), taut_plan
+    cfg = res.config
+    assert res.ok and res.mesh_converged, res.reason
+    T = model.tether_force("coupled")
+    p = cfg.params.vector()
+    # the finding: unconstrained, the straight tether would have to push (slack)
+    assert ocp.node_tensions(free.solution, free.config).min() < -0.02
+    t_nodes = ocp.node_tensions(res.solution, cfg)
+    assert t_nodes.min() >= -1e-6  # imposed at the collocation points (IPOPT constr_viol_tol 1e-8 scaled = 1e-9 N)
+    assert res.trajectory.info["tension_min_at_nodes_N"] == pytest.approx(t_nodes.min())
+    # between the nodes: the control polynomials are not constrained there. At an interval boundary the resampling
+    # may evaluate the previous interval's control polynomial extrapolated to its end (controls may jump there,
+    # that point is no collocation point), so boundaries are excluded; inside the intervals the dip is measured
+    # 3.3e-5 N (0.1 % of the unconstrained -0.023 N), checked with 1e-4 N
+    dense = res.dense(1.0)
+    td = np.asarray(T(dense.x.T, dense.u.T, p))[0]
+    at_boundary = np.abs(dense.t[:, None] - res.solution.interval_times[None, :]).min(axis=1) < 1e-6
+    assert td[~at_boundary].min() >= -1e-4
+    assert res.cost >= free.cost * (1 - 1e-9)  # a constraint can only cost fuel (+0.4 % measured)
+    assert res.cost < free.cost * 1.05
+    assert np.allclose(res.trajectory.x[-1], scenario.final_state(), atol=1e-6)
+
+
+def test_tension_constraint_replan_warm_starts_its_duals(taut_plan):
+    cold = taut_plan
+    x20, _ = cold.solution.evaluate([20.0])
+    warm = ocp.Planner(cold.config).replan(x20[0] + np.array([0.1, 0.0, math.radians(0.01), 0, 0, 0]), 20.0, cold)
+    assert warm.ok, warm.reason
+    assert warm.mesh_history[0]["warm_start"] and warm.iterations < cold.iterations / 2
+    assert ocp.node_tensions(warm.solution, warm.config).min() >= -1e-6
+    # duals of an unconstrained plan: the tension rows start at 0 (the sizes differ)
+    tr = ocp.SOLVER_CACHE.get(cold.mesh, "coupled", False, cold.config.solver_key(), True)
+    free_warm = dict(cold.warm_data, lam_g=cold.warm_data["lam_g"][:tr.n_defects])
+    _, lam_x, lam_g = ocp.transfer_guess(cold.solution, free_warm, tr, cold.tf, 0.0, cold.config,
+                                         cold.config.initial_state(), cold.config.final_state())
+    assert lam_g.size == tr.n_con and np.all(lam_g[tr.n_defects:] == 0.0)
+    _, _, lam_g_same = ocp.transfer_guess(cold.solution, cold.warm_data, tr, cold.tf, 0.0, cold.config,
+                                          cold.config.initial_state(), cold.config.final_state())
+    assert np.allclose(lam_g_same, cold.warm_data["lam_g"], rtol=1e-9, atol=1e-12)  # same mesh: exact transfer
+
+
+@pytest.mark.parametrize("value", [-0.01, float("nan"), float("inf"), True, "taut"])
+def test_bad_min_tension_raises(value):
+    with pytest.raises(ocp.PlannerConfigError):
+        ocp.PlannerConfig(min_tether_tension_N=value)
+
+
+def test_min_tension_is_off_by_default_and_in_the_cache_key():
+    assert ocp.PlannerConfig().min_tether_tension_N is None and not ocp.PlannerConfig().tension_constrained
+    mesh = ocp.Mesh.uniform(2, 3)
+    off = ocp.SOLVER_CACHE.get(mesh, "rod", False, (1e-8, 100, 10.0))
+    on = ocp.SOLVER_CACHE.get(mesh, "rod", False, (1e-8, 100, 10.0), True)
+    assert off is not on and not off.tension and on.tension and on.n_con == off.n_con + mesh.n_collocation
+
+
 def test_regularization_has_small_effect_on_fuel():
     base = dict(model="rod", mesh_tolerance=1e-4)
     j_small = ocp.plan(ocp.PlannerConfig(deploy_reg_weight=1e-3, **base)).cost
@@ -258,6 +332,15 @@ def test_cli_prints_json_and_writes_a_loadable_trajectory(tmp_path, capsys):
     assert traj.info["model"] == "rod" and traj.duration == pytest.approx(summary["tf"])
     data = np.load(out)
     assert data["mesh_degrees"].size == summary["mesh_intervals"]
+
+
+def test_cli_min_tension(capsys):
+    rc = cli.main(["--model", "rod", "--tol", "1e-4", "--min-tension", "0", "--json", "--quiet"])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 0 and summary["status"] == "success" and summary["min_tether_tension_N"] == 0.0
+    assert summary["tension_min_at_nodes_N"] >= -1e-6
+    assert cli.main(["--min-tension", "-1", "--json", "--quiet"]) == 2
+    capsys.readouterr()
 
 
 def test_cli_failure_exit_code(capsys):

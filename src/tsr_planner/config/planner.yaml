@@ -19,4 +19,5 @@ planner:
     mesh_tolerance: 1.0e-5       # max relative state error per interval
     max_refinements: 10
     max_wall_time_s: 20.0
+    min_tether_tension_N: -1.0   # N, tension at C >= this at every collocation point; -1: off (README "Tether tension")
     trajectory_dt_s: 1.0         # published trajectory resampled every 1 s (plus mesh boundaries)

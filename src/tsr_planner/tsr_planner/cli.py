@@ -1,6 +1,7 @@
 """`tsr-plan`: solve the chapter's approach OCP offline and print one JSON object.
 
     tsr-plan --scenario chapter [--model coupled|chapter|rod] [--tf SECONDS | --free-tf] [--out FILE] [--json]
+             [--min-tension N]
 
 stdout: one JSON object (status, reason, cost, tf, solve_time_s, iterations, mesh_intervals, error_estimate, model, ...);
         pretty-printed, or on one line with --json.
@@ -36,6 +37,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--tol", type=float, help="mesh error tolerance (relative)")
     p.add_argument("--reg", type=float, help="deploy-acceleration regularization weight eps")
     p.add_argument("--max-wall-time", type=float, help="wall-time limit [s]")
+    p.add_argument("--min-tension", type=float, metavar="N", help="keep the tether taut: tension at C >= N newtons "
+                   "at every collocation point (default: no tension constraint)")
     p.add_argument("--out", metavar="FILE", help="write the trajectory (npz, see module doc)")
     p.add_argument("--dt", type=float, default=1.0, help="resampling step of --out [s] (0: collocation nodes)")
     p.add_argument("--json", action="store_true", help="print the JSON object on one line")
@@ -65,7 +68,7 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     from tsr_plant import scenario
 
-    from .ocp import Planner, PlannerConfig, PlannerConfigError
+    from .ocp import Planner, PlannerConfig, PlannerConfigError, node_tensions
 
     settings = {"model": args.model}
     if args.deviation:
@@ -75,7 +78,7 @@ def main(argv=None) -> int:
     if args.free_tf:
         settings["free_tf"] = True
     for name, key in (("time_weight", "time_weight"), ("tol", "mesh_tolerance"), ("reg", "deploy_reg_weight"),
-                      ("max_wall_time", "max_wall_time_s")):
+                      ("max_wall_time", "max_wall_time_s"), ("min_tension", "min_tether_tension_N")):
         if getattr(args, name) is not None:
             settings[key] = getattr(args, name)
     try:
@@ -87,9 +90,11 @@ def main(argv=None) -> int:
     out = result.summary()
     out["scenario"] = args.scenario
     out["free_tf"] = cfg.free_tf
+    out["min_tether_tension_N"] = cfg.min_tether_tension_N
     if result.ok:
         u0 = result.dense(1.0).u[:, 0]
         out["deploy_accel_total_variation"] = float(np.sum(np.abs(np.diff(u0))))
+        out["tension_min_at_nodes_N"] = float(np.min(node_tensions(result.solution, cfg)))
     if result.ok and args.out:
         traj = result.dense(args.dt) if args.dt > 0 else result.trajectory
         hist = result.mesh_history

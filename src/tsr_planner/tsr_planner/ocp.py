@@ -9,6 +9,8 @@ Problem (eqs. 5.30-5.34), SI units:
                |F_Bx|, |F_Bz|, |F_M| <= thrust_max               (0.15 N)
                phi_min <= phi <= phi_max                         ([-1 deg, 1 deg])
                l >= min_tether_length_m
+               T(x, u; p) >= min_tether_tension_N at every collocation point (optional, off by default;
+                       T = tether tension at C, tsr_plant.model.tether_force(variant))
                x(0)  = x0 = scenario.initial_state() = [1 m, 10 m/s, 0, 0, 0, 0]
                x(tf) = xf = scenario.final_state(): C at (1000, -1000) m in the orbital frame, i.e.
                        l = 1414.21 m, theta = 45 deg, at rest (l_dot = theta_dot = 0), and the robot
@@ -37,7 +39,7 @@ from tsr_plant import model as tsr_model
 from tsr_plant import scenario
 
 from . import lgr
-from .transcription import INPUT_SCALE, STATE_SCALE, Transcription
+from .transcription import INPUT_SCALE, STATE_SCALE, TENSION_SCALE, Transcription
 
 N_X, N_U = 6, 4
 # typical magnitudes: l ~ 1e3 m, l_dot ~ 10 m/s, theta ~ 1 rad, theta_dot ~ 1e-2 rad/s, phi, phi_dot ~ 1e-2
@@ -176,6 +178,8 @@ class PlannerConfig:
     phi_min: float = -scenario.ATTITUDE_BOUND_RAD
     phi_max: float = scenario.ATTITUDE_BOUND_RAD
     min_tether_length_m: float = 0.1
+    # optional path constraint: tether tension at C >= this [N] at every collocation point (None: off)
+    min_tether_tension_N: float | None = None
     # final time
     free_tf: bool = False
     tf_s: float = DEFAULT_TF_S  # fixed tf, or the initial guess when free
@@ -231,6 +235,13 @@ class PlannerConfig:
             raise PlannerConfigError(f"thrust_max={self.thrust_max} N must be > 0")
         if self.phi_min > self.phi_max:
             raise PlannerConfigError(f"attitude bounds: phi_min {self.phi_min} > phi_max {self.phi_max} rad")
+        if self.min_tether_tension_N is not None:
+            if isinstance(self.min_tether_tension_N, bool):
+                raise PlannerConfigError("min_tether_tension_N must be a number >= 0 or None")
+            v = _finite("min_tether_tension_N", self.min_tether_tension_N)
+            if v < 0:
+                raise PlannerConfigError(f"min_tether_tension_N={v} N must be >= 0 (or None: no tension constraint)")
+            object.__setattr__(self, "min_tether_tension_N", v)
         if self.min_tether_length_m <= 0:
             raise PlannerConfigError("min_tether_length_m must be > 0 (the model is singular at l = 0)")
         if self.tf_s <= 0:
@@ -292,6 +303,12 @@ class PlannerConfig:
     def solver_key(self) -> tuple:
         """Settings baked into a built solver (everything else is a runtime input)."""
         return (self.ipopt_tol, self.max_iter, self.max_wall_time_s)
+
+    @property
+    def tension_constrained(self) -> bool:
+        """The tension path constraint is on: a different NLP (more rows), so part of the solver cache key; its
+        value is a runtime bound (lbg) like every other bound."""
+        return self.min_tether_tension_N is not None
 
 
 # ------------------------------------------------------------------------ boundary-condition checks
@@ -499,14 +516,14 @@ class _SolverCache:
         self.size = size
         self.hits = self.misses = 0
 
-    def get(self, mesh: Mesh, variant: str, free_tf: bool, solver_key: tuple) -> Transcription:
-        key = (mesh, variant, free_tf, solver_key)
+    def get(self, mesh: Mesh, variant: str, free_tf: bool, solver_key: tuple, tension: bool = False) -> Transcription:
+        key = (mesh, variant, free_tf, solver_key, bool(tension))
         with self._lock:
             if key in self._items:
                 self._items.move_to_end(key)
                 self.hits += 1
                 return self._items[key]
-        tr = Transcription(mesh, variant, free_tf, solver_key)  # build outside the lock
+        tr = Transcription(mesh, variant, free_tf, solver_key, tension=bool(tension))  # build outside the lock
         with self._lock:
             self.misses += 1
             self._items[key] = tr
@@ -597,6 +614,12 @@ class PlanResult:
         return dense_trajectory(self.solution, self.config, dt, self.trajectory.info, start_time)
 
 
+def node_tensions(sol: CollocationSolution, cfg: PlannerConfig) -> np.ndarray:
+    """Tether tension at C [N] at the collocation points (where the optional constraint is imposed)."""
+    t = tsr_model.tether_force(cfg.model)(sol.X[:-1].T, sol.U.T, cfg.params.vector())
+    return np.asarray(t)[0]
+
+
 def _num(v):
     return None if v is None or not math.isfinite(v) else float(v)
 
@@ -661,7 +684,8 @@ def transfer_guess(prev: CollocationSolution, prev_warm: dict | None, tr: Transc
     t_old = prev.node_times[:-1]
     w_old, cw_old = _node_quadrature(prev.mesh, prev.tf)
     w_new, cw_new = _node_quadrature(mesh, tf_new)
-    lam_g = prev_warm["lam_g"].reshape(nco, N_X) / w_old[:, None]
+    lam_g_prev = prev_warm["lam_g"]
+    lam_g = lam_g_prev[:N_X * nco].reshape(nco, N_X) / w_old[:, None]
     lam_w = prev_warm["lam_x"][:10 * nco].reshape(nco, 10) / cw_old[:, None]
     tc = t_new[:-1]
     lam_g_new = np.column_stack([np.interp(tc, t_old, lam_g[:, j]) for j in range(N_X)]) * w_new[:, None]
@@ -670,7 +694,16 @@ def transfer_guess(prev: CollocationSolution, prev_warm: dict | None, tr: Transc
                            + ([prev_warm["lam_x"][-1:]] if tr.free_tf and prev.mesh is not None else []))
     if lam_x.size != tr.n_vars:  # tf mode changed: no dual start
         return z0, None, None
-    return z0, lam_x, lam_g_new.reshape(-1)
+    lam_g_out = [lam_g_new.reshape(-1)]
+    if tr.tension:
+        # tension multipliers are pointwise path-constraint multipliers, nu_i = c_i w_i mu(t_i) like the bound
+        # multipliers; a previous solve without the constraint starts them at 0
+        if lam_g_prev.size == N_X * nco + nco:
+            dens = lam_g_prev[N_X * nco:] / cw_old
+            lam_g_out.append(np.interp(tc, t_old, dens) * cw_new)
+        else:
+            lam_g_out.append(np.zeros(tr.nc))
+    return z0, lam_x, np.concatenate(lam_g_out)
 
 
 # ------------------------------------------------------------------------------------- planner
@@ -718,10 +751,11 @@ class Planner:
         polishing = warm_ok or cfg.refine_ipopt_tol <= cfg.ipopt_tol
         it, first_solve = 0, True
         while True:
-            tr = SOLVER_CACHE.get(mesh, cfg.model, cfg.free_tf, cfg.solver_key())
+            tr = SOLVER_CACHE.get(mesh, cfg.model, cfg.free_tf, cfg.solver_key(), cfg.tension_constrained)
             lbx, ubx = nlp_bounds(tr, cfg, x0, xf)
             par = nlp_parameters(cfg, tf_fixed)
-            args = {"lbx": lbx, "ubx": ubx, "lbg": 0.0, "ubg": 0.0, "p": par}
+            lbg, ubg = tr.constraint_bounds(cfg.min_tether_tension_N)
+            args = {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg, "p": par}
             use_warm_solver = False
             if prev_sol is not None:
                 # previous solution (shifted by t_offset on the first solve of a replan) on the new nodes
@@ -801,6 +835,9 @@ class Planner:
                 "mesh_intervals": sol.mesh.n_intervals, "mesh_nodes": sol.mesh.n_collocation + 1,
                 "error_estimate": max_err, "mesh_converged": converged, "ipopt_status": ipopt_status,
                 "free_tf": cfg.free_tf, "deploy_reg_weight": cfg.deploy_reg_weight}
+        if cfg.tension_constrained:  # (only then: the default plan's info stays as it was)
+            info.update({"min_tether_tension_N": cfg.min_tether_tension_N,
+                         "tension_min_at_nodes_N": float(np.min(node_tensions(sol, cfg)))})
         t_nodes = sol.node_times
         U_nodes = np.vstack([sol.U, np.clip(sol.final_control(), cfg.input_lower, cfg.input_upper)])
         traj = _trajectory(t_nodes, sol.X, U_nodes, cfg, info)
@@ -822,6 +859,8 @@ class Planner:
         with np.errstate(invalid="ignore"):
             xv = np.maximum(sol.X - cfg.state_upper, cfg.state_lower - sol.X).clip(min=0) / STATE_SCALE
         v.append(np.nanmax(xv))
+        if cfg.tension_constrained:
+            v.append(max(0.0, (cfg.min_tether_tension_N - float(np.min(node_tensions(sol, cfg)))) / TENSION_SCALE))
         return float(max(v))
 
     def _report(self, entry: dict):

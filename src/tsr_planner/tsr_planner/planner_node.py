@@ -67,6 +67,8 @@ PARAMETERS = [
     _float("mesh_tolerance", _D.mesh_tolerance, 1e-9, 0.1, "refinement stops when max relative error <= this"),
     _int("max_refinements", _D.max_refinements, 0, 50, "max mesh refinement iterations"),
     _float("max_wall_time_s", _D.max_wall_time_s, 0.05, 600.0, "wall-time limit per solve [s]"),
+    _float("min_tether_tension_N", -1.0, -1.0, 10.0, "keep the tether taut: tension at C >= this [N] at every "
+           "collocation point; -1 (any negative value): no tension constraint"),
     _float("trajectory_dt_s", 1.0, 0.0, 60.0, "resampling step of the published trajectory [s] (0: nodes)"),
 ]
 _CONFIG_KEYS = ("model", "deploy_accel_min", "deploy_accel_max", "thrust_max", "free_tf", "tf_s", "time_weight",
@@ -79,6 +81,9 @@ def config_from_values(values: dict) -> PlannerConfig:
     if values.get("scenario", "chapter") != "chapter":
         raise PlannerConfigError(f"scenario={values['scenario']!r}: only 'chapter' is available")
     kwargs = {k: values[k] for k in _CONFIG_KEYS if k in values}
+    tension = values.get("min_tether_tension_N", -1.0)
+    if tension is not None and not (isinstance(tension, (int, float)) and float(tension) < 0):
+        kwargs["min_tether_tension_N"] = tension  # validated by PlannerConfig (non-finite is rejected)
     phi = math.radians(float(values.get("phi_max_deg", math.degrees(_D.phi_max))))
     kwargs.update(phi_min=-phi, phi_max=phi)
     if kwargs.get("degree_max", _D.degree_max) < kwargs.get("mesh_degree", _D.mesh_degree):

@@ -8,6 +8,10 @@ Constraints (scaled defects), one block of 6 per collocation point i of interval
 Objective: (sum_i c_i w_i q(u_i) + time_weight * tf) / cost_scale, q = 1/2 (F_Bx^2 + F_Bz^2 + F_M^2)
     + eps (l_ddot0 - ref)^2, with the LGR weights w_i.
 Parameters: [model p (6), tf (fixed mode), time_weight, eps, ref, 1/cost_scale].
+Optional tether-tension path constraint (`tension=True`): nc more rows after the defects,
+    g_{6 nc + i} = T(x_i, u_i; p) / TENSION_SCALE   at every collocation point i,
+with T the tension at C of `tsr_plant.model.tether_force(variant)`; its lower bound (min tension / TENSION_SCALE)
+is a runtime bound (lbg), so only switching it on or off builds a different NLP.
 
 Why not let casadi differentiate the whole NLP: with SX that costs ~1 s per 300-node mesh at construction (and every
 refinement step creates a new mesh). Here the derivatives are per-node SX functions (built once per model variant),
@@ -30,6 +34,7 @@ N_X, N_U, N_W = 6, 4, 10
 STATE_SCALE = np.array([1e3, 10.0, 1.0, 1e-2, 1e-2, 1e-2])
 INPUT_SCALE = np.array([0.1, 0.1, 0.1, 0.1])
 TF_SCALE = 100.0
+TENSION_SCALE = 0.1  # N; tension rows are T / TENSION_SCALE (T ~ 0.01 ... 0.4 N on the chapter scenario)
 N_PAR = 11  # model p (6), tf, time weight, eps, ref, 1/cost_scale
 
 
@@ -56,6 +61,22 @@ def node_functions(variant: str):
     return dyn, first, cost, second, jsp, hsp
 
 
+@functools.lru_cache(maxsize=None)
+def tension_functions(variant: str):
+    """Per-node SX functions of the scaled tension T~ = T(x, u; p) / TENSION_SCALE: value and gradient nonzeros,
+    Hessian (upper triangle) nonzeros of nu * T~, with their sparsity in w = (x~, u~)."""
+    tfn = tsr_model.tether_force(variant)
+    xs, us, p, nu = ca.SX.sym("xs", N_X), ca.SX.sym("us", N_U), ca.SX.sym("p", 6), ca.SX.sym("nu")
+    w = ca.vertcat(xs, us)
+    t = tfn(xs * ca.DM(STATE_SCALE), us * ca.DM(INPUT_SCALE), p)[0] / TENSION_SCALE
+    jt = ca.jacobian(t, w)  # 1 x 10
+    ht = ca.triu(ca.hessian(nu * t, w)[0])
+    value = ca.Function("node_tension", [xs, us, p], [t])
+    first = ca.Function("node_tension_first", [xs, us, p], [t, jt.nz[:]])
+    second = ca.Function("node_tension_second", [xs, us, p, nu], [ht.nz[:]])
+    return value, first, second, jt.sparsity(), ht.sparsity()
+
+
 def _coo_sparsity(nrow, ncol, rows, cols):
     """Unique (row, col) pairs in casadi's column-major nonzero order, and each entry's nonzero index."""
     rows, cols = np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)
@@ -74,15 +95,17 @@ def _assembly(n_nz, nz_index, value_index, n_values):
 class Transcription:
     """The LGR NLP of one mesh, model variant and tf mode; IPOPT solvers are created on first use and kept."""
 
-    def __init__(self, mesh, variant: str, free_tf: bool, solver_key: tuple):
+    def __init__(self, mesh, variant: str, free_tf: bool, solver_key: tuple, tension: bool = False):
         t0 = time.perf_counter()
         self.mesh, self.variant, self.free_tf, self.solver_key = mesh, variant, free_tf, solver_key
+        self.tension = bool(tension)
         self.f = tsr_model.dynamics(variant)
         nc = mesh.n_collocation
         self.nc, self.n_nodes = nc, nc + 1
         self.n_vars = N_W * nc + N_X + (1 if free_tf else 0)
-        self.n_con = N_X * nc
-        n, ng = self.n_vars, self.n_con
+        self.n_defects = N_X * nc
+        self.n_con = self.n_defects + (nc if self.tension else 0)
+        n, ng, nd = self.n_vars, self.n_con, self.n_defects
         itf = n - 1
 
         # per collocation point: interval fraction and LGR weight; D as triplets (point i, support node j, value)
@@ -127,6 +150,12 @@ class Transcription:
         linear = ca.mtimes(x_nodes, d_mat)
         g = ca.vec(linear - phi_only * ca.repmat(c, N_X, 1))
         g_jac = ca.vec(linear - phi * ca.repmat(c, N_X, 1))
+        if self.tension:
+            t_val, t_first, t_second, tjsp, thsp = tension_functions(variant)
+            t_only = t_val.map(nc)(XS, US, par[:6])  # 1 x nc
+            t_g, t_jac = t_first.map(nc)(XS, US, par[:6])
+            g = ca.vertcat(g, t_only.T)
+            g_jac = ca.vertcat(g_jac, t_g.T)
         obj = (ca.mtimes(q, cw.T) + par[7] * tf) * par[10]
 
         # constraint Jacobian: triplets (row, col) with a constant or a variable value
@@ -140,8 +169,13 @@ class Transcription:
         rows.append(N_X * node + np.tile(jr, nc))
         cols.append(N_W * node + np.tile(jc, nc))
         if free_tf:
-            rows.append(np.arange(ng))
-            cols.append(np.full(ng, itf))
+            rows.append(np.arange(nd))
+            cols.append(np.full(nd, itf))
+        if self.tension:  # row 6 nc + i, columns of (x~_i, u~_i); no tf dependence
+            tjc = np.array(tjsp.get_triplet()[1])
+            node_t = np.repeat(np.arange(nc), tjc.size)
+            rows.append(nd + node_t)
+            cols.append(N_W * node_t + np.tile(tjc, nc))
         rows, cols = np.concatenate(rows), np.concatenate(cols)
         jac_sp, jac_inv, jac_nnz = _coo_sparsity(ng, n, rows, cols)
         const_nz = np.zeros(jac_nnz)
@@ -149,6 +183,8 @@ class Transcription:
         var_values = [ca.vec(jphi * ca.repmat(-c, nj, 1))]
         if free_tf:
             var_values.append(ca.vec(phi * ca.repmat(-TF_SCALE * half_frac, N_X, 1)))
+        if self.tension:
+            var_values.append(ca.vec(t_jac))
         n_var = rows.size - n_const
         a_jac = _assembly(jac_nnz, jac_inv[n_const:], np.arange(n_var), n_var)
         jac_nz = ca.DM(const_nz) + ca.mtimes(a_jac, ca.vertcat(*var_values))
@@ -161,7 +197,7 @@ class Transcription:
         grad = ca.vertcat(*grad_parts) * par[10]
 
         # Lagrangian Hessian (upper triangle): node blocks, plus the tf column when tf is free
-        lam_nodes = ca.reshape(lam_g, N_X, nc)
+        lam_nodes = ca.reshape(lam_g[:nd], N_X, nc)
         a_obj = lam_f * par[10] * ca.DM(wts).T  # objective multiplier times quadrature weight, per node
         h_nodes, vt = second_map(XS, US, par[:6], lam_nodes, a_obj, par[8], par[9])
         node_h = np.repeat(np.arange(nc), nh)
@@ -173,6 +209,12 @@ class Transcription:
             hrows.append(np.arange(N_W * nc))
             hcols.append(np.full(N_W * nc, itf))
             h_values.append(ca.vec(vt * ca.repmat(TF_SCALE * half_frac, N_W, 1)))
+        if self.tension:  # sum_i nu_i d2 T~_i / dw_i^2 (block diagonal, no tf term)
+            thr, thc = np.array(thsp.get_triplet()[0]), np.array(thsp.get_triplet()[1])
+            node_th = np.repeat(np.arange(nc), thr.size)
+            hrows.append(N_W * node_th + np.tile(thr, nc))
+            hcols.append(N_W * node_th + np.tile(thc, nc))
+            h_values.append(ca.vec(t_second.map(nc)(XS, US, par[:6], lam_g[nd:].T)))
         hrows, hcols = np.concatenate(hrows), np.concatenate(hcols)
         hess_sp, hess_inv, hess_nnz = _coo_sparsity(n, n, hrows, hcols)
         a_hess = _assembly(hess_nnz, hess_inv, np.arange(hrows.size), hrows.size)
@@ -186,6 +228,8 @@ class Transcription:
         fuel = ca.mtimes(0.5 * ca.sum1((US[1:, :] * ca.DM(INPUT_SCALE[1:])) ** 2), cw.T)
         reg = ca.mtimes((US[0, :] * INPUT_SCALE[0] - par[9]) ** 2, cw.T)
         self.cost_terms = ca.Function("cost_terms", [z, par], [fuel, reg, tf])
+        if self.tension:
+            self.fn_tension = ca.Function("node_tensions", [z, par], [t_only.T * TENSION_SCALE])
         self._solvers = {}
         self.build_time_s = time.perf_counter() - t0
 
@@ -231,6 +275,14 @@ class Transcription:
         tf = z[-1] * TF_SCALE if self.free_tf else tf_fixed
         return X, U, float(tf)
 
+    def constraint_bounds(self, min_tension: float | None = None):
+        """lbg, ubg: defects = 0; tension rows >= min_tension (N) when the constraint is built."""
+        lbg, ubg = np.zeros(self.n_con), np.zeros(self.n_con)
+        if self.tension:
+            lbg[self.n_defects:] = (0.0 if min_tension is None else float(min_tension)) / TENSION_SCALE
+            ubg[self.n_defects:] = np.inf
+        return lbg, ubg
+
     def bounds(self, x_lower, x_upper, u_lower, u_upper, x0, xf, tf_bounds=None):
         nc = self.nc
         xl, xu = np.tile(x_lower, (nc + 1, 1)), np.tile(x_upper, (nc + 1, 1))
@@ -246,6 +298,13 @@ def reference_nlp(tr: Transcription) -> dict:
     """The same NLP written plainly in SX (casadi differentiates it); for checking the structured derivatives."""
     z = ca.SX.sym("z", tr.n_vars)
     par = ca.SX.sym("par", N_PAR)
-    f = ca.Function("nlp", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"], tr.nlp["g"]]).expand()
+    f = ca.Function("nlp", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"], tr.nlp["g"][:tr.n_defects]]).expand()
     obj, g = f(z, par)
+    if tr.tension:  # written independently: the model's tether force at each collocation point, scaled
+        tfn = tsr_model.tether_force(tr.variant)
+        rows = []
+        for i in range(tr.nc):
+            w = z[N_W * i:N_W * (i + 1)]
+            rows.append(tfn(w[:N_X] * ca.DM(STATE_SCALE), w[N_X:] * ca.DM(INPUT_SCALE), par[:6])[0] / TENSION_SCALE)
+        g = ca.vertcat(g, *rows)
     return {"x": z, "p": par, "f": obj, "g": g}
