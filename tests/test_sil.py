@@ -49,3 +49,10 @@ def test_saturation_from_a_large_deviation_is_handled():
     assert s["saturation_percent"]["l_ddot0"] > 0.0
     assert s["controller_clipped_percent"]["l_ddot0"] > 0.0
     assert s["final_error_C_m"] < 0.5
+
+
+def test_a_plan_with_a_tension_floor_keeps_the_tether_taut_in_closed_loop(closed_loop):
+    assert closed_loop["slack_percent"] > 10.0  # the chapter's unconstrained plan slackens the tether
+    s = run("--deviation", "--min-tension", "0.01")
+    assert s["slack_percent"] == 0.0 and s["min_tether_tension_N"] > 0.0
+    assert s["final_error_C_m"] < 0.5

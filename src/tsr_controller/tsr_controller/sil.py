@@ -37,6 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--schedule", default="scheduled", choices=["scheduled", "constant"], help="theta gain schedule")
     p.add_argument("--rate", type=float, default=10.0, help="control rate [Hz]")
     p.add_argument("--tf", type=float, default=None, help="fixed final time for the plan [s] (planner default if unset)")
+    p.add_argument("--min-tension", type=float, default=None,
+                   help="plan with tether tension >= this at every node [N] (default: unconstrained, as the chapter)")
     p.add_argument("--plan", type=Path, default=None, help="use this saved plan (tsr-plan --out) instead of planning")
     p.add_argument("--bag", type=Path, default=None, help="record the run to this MCAP file")
     p.add_argument("--bag-topics", nargs="+", default=None, help="topics to record (default: all TSR topics)")
@@ -156,6 +158,8 @@ def plant_values(args, tf: float) -> dict:
 
 def planner_values(args) -> dict:
     values = {"model": args.model, "use_sim_time": True}
+    if args.min_tension is not None:
+        values["min_tether_tension_N"] = float(args.min_tension)
     if args.tf is not None:
         values.update(free_tf=False, tf_s=float(args.tf))
     return values
