@@ -86,7 +86,19 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     for model in args.models.split(","):
         bench_model(model.strip(), max(1, args.runs))
+    bench_tension_floor(max(1, args.runs))
     return 0
+
+
+def bench_tension_floor(runs: int, floor_n: float = 0.01) -> None:
+    """Cold solve of the coupled plan with the tether tension floor (NLPs already built)."""
+    cfg = ocp.PlannerConfig(model="coupled", min_tether_tension_N=floor_n)
+    ocp.Planner(cfg).plan()
+    times = []
+    for _ in range(runs):
+        t, res = _timed(lambda: ocp.Planner(cfg).plan())
+        times.append(t)
+    _line("coupled", "cold_tension_floor", times, res, min_tether_tension_N=floor_n)
 
 
 if __name__ == "__main__":
