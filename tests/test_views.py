@@ -89,3 +89,12 @@ def test_trajectory_validation():
         Trajectory.from_msg(msg)
     with pytest.raises(ValidationError, match="trajectory file .*(cannot read|missing)"):
         Trajectory.load(__file__)
+
+
+def test_metric_constants_mirror_the_scenario():
+    from tsr_msgs_py import metrics
+    from tsr_plant import scenario
+
+    assert metrics.CAPTURE_POINT_XZ_M == scenario.CAPTURE_POINT_XZ_M
+    np.testing.assert_array_equal(metrics.PLANT_LOWER, scenario.PLANT_LIMITS.lower)
+    np.testing.assert_array_equal(metrics.PLANT_UPPER, scenario.PLANT_LIMITS.upper)

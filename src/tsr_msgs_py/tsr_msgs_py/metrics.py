@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+# Mirrors of tsr_plant.scenario (this package must not depend on tsr_plant); a test keeps them equal.
 CAPTURE_POINT_XZ_M = (1000.0, -1000.0)
 PLANT_LOWER = np.array([-0.2, -0.2, -0.2, -0.2])
 PLANT_UPPER = np.array([0.1, 0.2, 0.2, 0.2])
