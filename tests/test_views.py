@@ -98,3 +98,7 @@ def test_metric_constants_mirror_the_scenario():
     assert metrics.CAPTURE_POINT_XZ_M == scenario.CAPTURE_POINT_XZ_M
     np.testing.assert_array_equal(metrics.PLANT_LOWER, scenario.PLANT_LIMITS.lower)
     np.testing.assert_array_equal(metrics.PLANT_UPPER, scenario.PLANT_LIMITS.upper)
+    from tsr_msgs_py import report
+    from tsr_plant import model
+
+    assert report.DEFAULT_D_M == model.Params().d
