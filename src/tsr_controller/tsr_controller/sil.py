@@ -1,16 +1,18 @@
 """`tsr-sil`: plan through the planner node, then run plant and controller in lockstep to t_f.
 
-In-process (default): planner, plant, controller (and the bag recorder) on one executor.
-`--processes`: each node is its own OS process started through its `ros2 run` executable; this
-process only calls services, monitors and records.
+In-process (default): planner, plant, controller (and the bag recorder) in this process: planning on
+a SingleThreadedExecutor (the planner's service is a coroutine), the lockstep loop on an EventsExecutor
+(about 3x faster here; the planner stays idle on the first one).
+`--processes`: each node is its own OS process started through its `ros2 run` executable, tied to
+this process's life; this process only calls services, watches the children, monitors and records.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -19,7 +21,23 @@ import numpy as np
 
 from tsr_plant import model
 
+from .sil_children import ChildDied, Children, executable
+from .sil_monitor import Monitor, json_safe, summarize
+
 MODELS = model.VARIANTS
+CONTROLLERS = ("coordinated", "traditional", "open-loop", "attitude-only")
+# accepted option ranges (inclusive); the reason is printed with the refusal
+RATE_RANGE_HZ = (0.5, 1000.0)
+TF_RANGE_S = (1.0, 5000.0)  # the planner's tf_s range
+DEVIATION_ANGLE_RANGE_DEG = (-45.0, 45.0)
+MIN_TENSION_RANGE_N = (0.0, 1.0)  # above ~1 N no plan within the thrust and deploy limits exists
+TIMEOUT_RANGE_S = (1.0, 86400.0)
+GRAPH_CHECK_S = 1.0  # wall time spent looking for a TSR graph already running on the domain
+END_GRACE_S = 3.0  # after the plant finished: wall time to wait for samples still in flight
+
+
+class UsageError(ValueError):
+    """A command-line input is not acceptable; the message names it and says why."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,21 +49,95 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--deviation-angle", type=float, default=5.0, help="initial theta deviation with --deviation [deg]")
     p.add_argument("--model", default="coupled", choices=MODELS, help="model the planner transcribes")
     p.add_argument("--plant-model", default="coupled", choices=MODELS, help="model the plant integrates")
-    p.add_argument("--controller", default="coordinated", choices=["coordinated", "traditional", "open-loop",
-                                                                   "attitude-only"],
+    p.add_argument("--controller", default="coordinated", choices=CONTROLLERS,
                    help="tracking law; open-loop applies u* only, attitude-only closes only the phi loop")
     p.add_argument("--schedule", default="scheduled", choices=["scheduled", "constant"], help="theta gain schedule")
     p.add_argument("--rate", type=float, default=10.0, help="control rate [Hz]")
     p.add_argument("--tf", type=float, default=None, help="fixed final time for the plan [s] (planner default if unset)")
     p.add_argument("--min-tension", type=float, default=None,
                    help="plan with tether tension >= this at every node [N] (default: unconstrained, as the chapter)")
+    p.add_argument("--plant-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a plant-node parameter (repeatable; YAML value syntax, e.g. mu=0.0054)")
+    p.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a controller-node parameter (repeatable)")
+    p.add_argument("--planner-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a planner-node parameter (repeatable)")
     p.add_argument("--plan", type=Path, default=None, help="use this saved plan (tsr-plan --out) instead of planning")
     p.add_argument("--bag", type=Path, default=None, help="record the run to this MCAP file")
     p.add_argument("--bag-topics", nargs="+", default=None, help="topics to record (default: all TSR topics)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr, child nodes' stderr discarded")
     p.add_argument("--processes", action="store_true", help="one OS process per node (ros2 run executables)")
     p.add_argument("--timeout", type=float, default=600.0, help="wall-time limit of the whole run [s]")
     return p
+
+
+def _in_range(value: float, bounds: tuple[float, float], option: str, unit: str) -> None:
+    lo, hi = bounds
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise UsageError(f"{option} {value:g} is outside [{lo:g}, {hi:g}] {unit}")
+
+
+def parse_assignments(items: list[str], option: str) -> dict:
+    """NAME=VALUE pairs, values in YAML syntax (numbers, true/false, [lists], strings)."""
+    import yaml
+
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise UsageError(f"{option} {item!r}: expected NAME=VALUE")
+        try:
+            value = yaml.safe_load(text) if text.strip() else ""
+        except yaml.YAMLError as exc:
+            raise UsageError(f"{option} {item!r}: value is not valid YAML ({str(exc).splitlines()[0]})") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise UsageError(f"{option} {item!r}: value must be finite")
+        out[name.strip()] = value
+    return out
+
+
+def validate(args) -> None:
+    """Refuse bad options before any work starts (raises UsageError naming the option)."""
+    _in_range(args.rate, RATE_RANGE_HZ, "--rate", "Hz")
+    if args.tf is not None:
+        _in_range(args.tf, TF_RANGE_S, "--tf", "s")
+    _in_range(args.deviation_angle, DEVIATION_ANGLE_RANGE_DEG, "--deviation-angle", "deg")
+    l0 = 1.0  # scenario.INITIAL_LENGTH_M
+    if not (math.isfinite(args.deviation_length) and -l0 < args.deviation_length <= 1000.0):
+        raise UsageError(f"--deviation-length {args.deviation_length:g} must be in (-{l0:g}, 1000] m "
+                         "(the initial tether length must stay > 0)")
+    if args.min_tension is not None:
+        _in_range(args.min_tension, MIN_TENSION_RANGE_N, "--min-tension", "N")
+    _in_range(args.timeout, TIMEOUT_RANGE_S, "--timeout", "s")
+    args.plant_overrides = parse_assignments(args.plant_param, "--plant-param")
+    args.controller_extra = parse_assignments(args.controller_param, "--controller-param")
+    args.planner_extra = parse_assignments(args.planner_param, "--planner-param")
+    if args.plan is not None:
+        from tsr_msgs_py.views import Trajectory
+        if not args.plan.is_file():
+            raise UsageError(f"--plan {args.plan}: no such file")
+        try:
+            args.saved_plan = Trajectory.load(args.plan)
+        except Exception as exc:
+            raise UsageError(f"--plan {args.plan}: not a readable trajectory ({exc})") from None
+    if args.bag is not None:
+        _check_writable(args.bag, "--bag")
+
+
+def _check_writable(path: Path, option: str) -> None:
+    if path.is_dir():
+        raise UsageError(f"{option} {path}: is a directory")
+    parent = path.parent if str(path.parent) else Path(".")
+    existing = parent
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UsageError(f"{option} {path}: {existing} is not a directory")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {path}: directory {existing} is not writable")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise UsageError(f"{option} {path}: file is not writable")
 
 
 def controller_overrides(kind: str, schedule: str, rate: float) -> dict:
@@ -67,93 +159,13 @@ def _progress(msg: str, quiet: bool) -> None:
         print(f"[tsr-sil] {msg}", file=sys.stderr, flush=True)
 
 
-class Monitor:
-    """Collects states, applied inputs and the trajectory from the graph."""
-
-    def __init__(self, node):
-        from sensor_msgs.msg import JointState
-        from trajectory_msgs.msg import JointTrajectory
-        from tsr_msgs_py import topics
-
-        self.states, self.applied, self.trajectory, self.plant_status = [], [], None, []
-        node.create_subscription(JointState, topics.STATE, self._on_state, 1000)
-        node.create_subscription(JointState, topics.APPLIED_COMMAND, self._on_applied, 1000)
-        node.create_subscription(JointTrajectory, topics.TRAJECTORY, self._on_traj, topics.TRAJECTORY_QOS)
-        from diagnostic_msgs.msg import DiagnosticArray
-        node.create_subscription(DiagnosticArray, topics.PLANT_STATUS,
-                                 lambda m: self.plant_status.extend(m.status), topics.STATUS_QOS)
-        node.create_subscription(DiagnosticArray, topics.PLANNER_STATUS, self._on_plan_status, topics.STATUS_QOS)
-        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics, 1000)
-        self.plan_info: dict = {}
-        self.diagnostics: dict[str, dict] = {}  # last values per status name (tsr_plant, tsr_controller)
-
-    def _on_diagnostics(self, msg):
-        from tsr_msgs_py.views import diagnostic_values
-        for status in msg.status:
-            self.diagnostics[status.name] = diagnostic_values(status)
-
-    def _on_plan_status(self, msg):
-        from tsr_msgs_py.views import diagnostic_values
-        for status in msg.status:
-            self.plan_info = diagnostic_values(status)
-
-    def _on_state(self, msg):
-        from tsr_msgs_py.views import State
-        s = State.from_msg(msg)
-        self.states.append(np.concatenate([[s.t], s.x]))
-
-    def _on_applied(self, msg):
-        from tsr_msgs_py.views import Command
-        c = Command.from_msg(msg)
-        self.applied.append(np.concatenate([[c.t], c.u]))
-
-    def _on_traj(self, msg):
-        from tsr_msgs_py.views import Trajectory
-        self.trajectory = Trajectory.from_msg(msg)
-
-    @property
-    def finished(self) -> bool:
-        return any(s.message.startswith(("finished", "diverged")) for s in self.plant_status)
-
-
-def summarize(mon: Monitor, d: float, wall_s: float, args) -> dict:
-    from tsr_msgs_py import metrics
-
-    states = np.array(sorted(mon.states, key=lambda r: r[0]))
-    applied = np.array(sorted(mon.applied, key=lambda r: r[0]))
-    n = min(len(states) - 1, len(applied))
-    out = metrics.summary(states[:, 0], states[:, 1:], applied[:n, 1:], d, mon.trajectory)
-    tension = np.array([model.tether_force_at_C(x, u, args.plant_model)[0]
-                        for x, u in zip(states[:n, 1:], applied[:n, 1:])])
-    plant_diag = mon.diagnostics.get("tsr_plant", {})
-    ctrl_diag = mon.diagnostics.get("tsr_controller", {})
-    out["lockstep_timeouts"] = int(plant_diag.get("lockstep_timeouts", -1))
-    out["rejected_commands"] = int(plant_diag.get("rejected_commands", -1))
-    # periods at which the controller clipped its own output (not just a planned input on a bound)
-    out["controller_clipped_percent"] = {
-        name: 100.0 * int(ctrl_diag.get(f"saturated_steps_{name}", 0)) / max(1, n) for name in model.INPUT_NAMES}
-    out["min_tether_tension_N"] = float(tension.min())
-    out["slack_percent"] = 100.0 * float(np.mean(tension < 0))
-    traj = mon.trajectory
-    out.update({
-        "scenario": args.scenario, "deviation": bool(args.deviation),
-        "plan_model": str(mon.plan_info.get("model", args.model)),
-        "plant_model": args.plant_model, "controller": args.controller, "gain_schedule": args.schedule,
-        "rate_hz": args.rate, "processes": bool(args.processes),
-        "plan": dict(mon.plan_info),
-        "tf_s": float(traj.t[-1]) if traj is not None else None,
-        "wall_s": wall_s, "real_time_factor": out["sim_time_s"] / wall_s if wall_s > 0 else None,
-        "steps_per_s": out["steps"] / wall_s if wall_s > 0 else None,
-    })
-    if args.bag:
-        out["bag"] = str(args.bag)
-    return out
-
-
 def plant_values(args, tf: float) -> dict:
-    return {"model_variant": args.plant_model, "control_period_s": 1.0 / args.rate, "apply_deviation": args.deviation,
-            "deviation_length_m": float(args.deviation_length), "deviation_angle_deg": float(args.deviation_angle),
-            "end_time_s": tf, "autostart": False, "lockstep_timeout_s": 2.0}
+    values = {"model_variant": args.plant_model, "control_period_s": 1.0 / args.rate,
+              "apply_deviation": args.deviation, "deviation_length_m": float(args.deviation_length),
+              "deviation_angle_deg": float(args.deviation_angle), "end_time_s": tf, "autostart": False,
+              "lockstep_timeout_s": 2.0}
+    values.update(getattr(args, "plant_overrides", {}))
+    return values
 
 
 def planner_values(args) -> dict:
@@ -162,6 +174,7 @@ def planner_values(args) -> dict:
         values["min_tether_tension_N"] = float(args.min_tension)
     if args.tf is not None:
         values.update(free_tf=False, tf_s=float(args.tf))
+    values.update(getattr(args, "planner_extra", {}))
     return values
 
 
@@ -181,160 +194,70 @@ def _on_signal(signum, _frame):
     _STOP.append(signum)
 
 
-def _spin_once(executor):
-    if _STOP:
-        raise Interrupted(f"interrupted by {signal.Signals(_STOP[0]).name}")
-    executor.spin_once(timeout_sec=0.05)
+class Loop:
+    """Spins the runner's executor, checking signals and child processes between spins."""
+
+    def __init__(self, executor, children: Children):
+        self.executor, self.children = executor, children
+
+    def once(self, timeout_s: float = 0.05) -> None:
+        if _STOP:
+            raise Interrupted(f"interrupted by {signal.Signals(_STOP[0]).name}")
+        self.children.check()
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def until(self, pred, timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not pred():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+            self.once()
 
 
-def _spin_until(executor, pred, timeout, what):
-    deadline = time.monotonic() + timeout
-    while not pred():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
-        _spin_once(executor)
-
-
-def _publish_saved_plan(node, path: Path):
-    from trajectory_msgs.msg import JointTrajectory
-    from tsr_msgs_py import topics
-    from tsr_msgs_py.views import Trajectory
-
-    traj = Trajectory.load(path)
-    pub = node.create_publisher(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)
-    pub.publish(traj.to_msg())
-    return pub, traj
-
-
-def _call_trigger(executor, node, service: str, timeout: float) -> tuple[bool, str]:
+def _call_trigger(loop: Loop, node, service: str, timeout: float) -> tuple[bool, str]:
     from std_srvs.srv import Trigger
 
     client = node.create_client(Trigger, service)
-    _spin_until(executor, lambda: client.service_is_ready(), 30, f"service {service}")
+    loop.until(lambda: client.service_is_ready(), 30, f"service {service}")
     future = client.call_async(Trigger.Request())
-    _spin_until(executor, future.done, timeout, f"{service} to answer")
+    loop.until(future.done, timeout, f"{service} to answer")
     res = future.result()
     return res.success, res.message
 
 
-def run(args) -> dict:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+def set_remote_parameters(loop: Loop, node, target: str, values: dict) -> None:
+    from rcl_interfaces.srv import SetParameters
 
+    client = node.create_client(SetParameters, f"{target}/set_parameters")
+    loop.until(client.service_is_ready, 30, f"{target}/set_parameters")
+    req = SetParameters.Request(parameters=[p.to_parameter_msg() for p in _to_params(values)])
+    fut = client.call_async(req)
+    loop.until(fut.done, 30, f"{target} parameters")
+    for r in fut.result().results:
+        if not r.successful:
+            raise RuntimeError(f"{target} refused parameters {values}: {r.reason}")
+
+
+def check_graph_is_free(loop: Loop, node, wait_s: float = GRAPH_CHECK_S) -> None:
+    """Refuse to run on a domain where TSR nodes already run (leftovers of another run would answer
+    our services and publish into our streams)."""
     from tsr_msgs_py import topics
 
-    from rclpy.signals import SignalHandlerOptions
-
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    quiet = args.json
-    _STOP.clear()
-    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    executor = SingleThreadedExecutor()
-    children: list[subprocess.Popen] = []
-    nodes = []
-    recorder = None
-    try:
-        runner = rclpy.create_node("tsr_sil")
-        nodes.append(runner)
-        mon = Monitor(runner)
-        executor.add_node(runner)
-        if args.bag:
-            from tsr_msgs_py.recorder_node import BagRecorder
-            args.bag.parent.mkdir(parents=True, exist_ok=True)
-            recorder = BagRecorder("tsr_bag_recorder", str(args.bag), topics=args.bag_topics)
-            executor.add_node(recorder)
-            nodes.append(recorder)
-        ctrl_values = controller_overrides(args.controller, args.schedule, args.rate)
-        if args.processes:
-            children = start_processes(args, ctrl_values)
-        else:
-            from .controller_node import ControllerNode
-            from tsr_plant.plant_node import PlantNode
-            controller = ControllerNode(parameter_overrides=_to_params(ctrl_values))
-            plant = PlantNode(parameter_overrides=_to_params(plant_values(args, 1e6)))
-            nodes += [controller, plant]
-            for n in (controller, plant):
-                executor.add_node(n)
-            if args.plan is None:
-                from tsr_planner.planner_node import PlannerNode
-                planner = PlannerNode(parameter_overrides=_to_params(planner_values(args)))
-                nodes.append(planner)
-                executor.add_node(planner)
-        # plan
-        t0 = time.monotonic()
-        if args.plan is not None:
-            _keep, saved = _publish_saved_plan(runner, args.plan)
-            mon.plan_info = {k: v for k, v in saved.info.items() if not isinstance(v, (list, dict))}
-            _progress(f"using saved plan {args.plan}", quiet)
-        else:
-            _progress(f"planning on the {args.model} model ...", quiet)
-            ok, message = _call_trigger(executor, runner, topics.PLAN_SERVICE, args.timeout)
-            if not ok:
-                raise RuntimeError(f"planning failed: {message}")
-            _progress(f"plan: {message}", quiet)
-        _spin_until(executor, lambda: mon.trajectory is not None, 30, "the trajectory")
-        tf = float(mon.trajectory.t[-1])
-        plan_wall = time.monotonic() - t0
-        # configure and start the plant
-        if args.processes:
-            set_remote_parameters(executor, runner, "/plant", {"end_time_s": tf})
-        else:
-            plant.set_parameters(_to_params({"end_time_s": tf}))
-            _spin_until(executor, lambda: controller.trajectory is not None, 30, "the controller's trajectory")
-        _spin_until(executor, lambda: runner.count_publishers(topics.STATE) >= 1
-                    and runner.count_publishers(topics.COMMAND) >= 1, 30, "plant and controller")
-        recorded = recorder.recorded_topics if recorder is not None else []
-        state_subs = 2 + (topics.STATE in recorded)  # controller, monitor, recorder
-        command_subs = 1 + (topics.COMMAND in recorded)  # plant, recorder
-        _spin_until(executor, lambda: runner.count_subscribers(topics.STATE) >= state_subs
-                    and runner.count_subscribers(topics.COMMAND) >= command_subs, 30, "subscribers")
-        _progress(f"closed loop to t_f = {tf:.1f} s at {args.rate:g} Hz ({args.plant_model} plant, "
-                  f"{args.controller} control)", quiet)
-        t1 = time.monotonic()
-        ok, message = _call_trigger(executor, runner, topics.PLANT_START_SERVICE, 30)
-        if not ok:
-            raise RuntimeError(f"plant did not start: {message}")
-        last_report = t1
-        n_expected = int(round(tf * args.rate)) + 1
-        deadline = t1 + args.timeout
-        while not (mon.finished and len(mon.states) >= n_expected):
-            _spin_once(executor)
-            now = time.monotonic()
-            if now > deadline:
-                raise TimeoutError(f"closed loop did not finish within {args.timeout} s")
-            if any(s.message.startswith("diverged") for s in mon.plant_status):
-                break
-            if not quiet and now - last_report > 2.0:
-                last_report = now
-                t_sim = mon.states[-1][0] if mon.states else 0.0
-                _progress(f"t = {t_sim:7.1f} / {tf:.1f} s", quiet)
-        wall = time.monotonic() - t1
-        # let the last applied command arrive
-        _spin_until(executor, lambda: len(mon.applied) >= len(mon.states) - 1, 5, "the last applied command")
-        out = summarize(mon, model.Params().d, wall, args)
-        out["plan_wall_s"] = plan_wall
-        return out
-    finally:
-        if recorder is not None:
-            from tsr_msgs_py.recorder_node import drain
-            drain(executor, recorder)
-            recorder.close()  # finalize the bag also after a signal
-            _progress(f"bag {args.bag} closed: {sum(recorder.counts().values())} messages", quiet)
-        for child in children:
-            if child.poll() is None:
-                child.send_signal(signal.SIGINT)
-        for child in children:
-            try:
-                child.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                child.kill()
-        executor.shutdown()
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        loop.once(0.02)
+        busy = [t for t in (topics.STATE, topics.COMMAND, topics.TRAJECTORY) if node.count_publishers(t)]
+        if busy:
+            names_by = time.monotonic() + 1.0  # node names are discovered a little after the endpoints
+            while True:
+                owners = sorted({i.node_name for t in busy for i in node.get_publishers_info_by_topic(t)})
+                if not any(o.startswith("_NODE_NAME_UNKNOWN") for o in owners) or time.monotonic() > names_by:
+                    break
+                loop.once(0.02)
+            owners = [o if not o.startswith("_NODE_NAME_UNKNOWN") else "(not yet named)" for o in owners]
+            raise RuntimeError(f"another TSR graph is running on ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}"
+                               f" (publishers on {', '.join(busy)}: nodes {', '.join(owners)}); stop it or use "
+                               "another ROS_DOMAIN_ID")
 
 
 def _ros_args(values: dict) -> list[str]:
@@ -342,38 +265,207 @@ def _ros_args(values: dict) -> list[str]:
     for k, v in values.items():
         if isinstance(v, bool):
             v = "true" if v else "false"
+        elif isinstance(v, (list, tuple)):
+            v = "[" + ", ".join(json.dumps(e) for e in v) + "]"
         out += ["-p", f"{k}:={v}"]
     return out
 
 
-def executable(package: str, name: str) -> str:
-    from ament_index_python.packages import get_package_prefix
-    return str(Path(get_package_prefix(package)) / "lib" / package / name)
-
-
-def start_processes(args, ctrl_values) -> list[subprocess.Popen]:
-    procs = []
-    specs = [("tsr_plant", "plant_node", plant_values(args, 1e6)),
-             ("tsr_controller", "controller_node", ctrl_values)]
+def start_processes(args, ctrl_values, children: Children) -> None:
+    specs = [("plant", "tsr_plant", "plant_node", plant_values(args, 1e6)),
+             ("controller", "tsr_controller", "controller_node", ctrl_values)]
     if args.plan is None:
-        specs.append(("tsr_planner", "planner_node", planner_values(args)))
-    for pkg, exe, values in specs:
-        procs.append(subprocess.Popen([executable(pkg, exe), *_ros_args(values)], stdout=subprocess.DEVNULL,
-                                      stderr=None if not args.json else subprocess.DEVNULL))
-    return procs
+        specs.append(("planner", "tsr_planner", "planner_node", planner_values(args)))
+    for name, pkg, exe, values in specs:
+        children.start(exe, [executable(pkg, exe), *_ros_args(values)], quiet=args.quiet)
 
 
-def set_remote_parameters(executor, node, target: str, values: dict) -> None:
-    from rcl_interfaces.srv import SetParameters
+def run(args) -> dict:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from trajectory_msgs.msg import JointTrajectory
 
-    client = node.create_client(SetParameters, f"{target}/set_parameters")
-    _spin_until(executor, client.service_is_ready, 30, f"{target}/set_parameters")
-    req = SetParameters.Request(parameters=[p.to_parameter_msg() for p in _to_params(values)])
-    fut = client.call_async(req)
-    _spin_until(executor, fut.done, 30, f"{target} parameters")
-    for r in fut.result().results:
-        if not r.successful:
-            raise RuntimeError(f"{target} refused parameters {values}: {r.reason}")
+    from tsr_msgs_py import topics
+
+    if not hasattr(args, "plant_overrides"):
+        validate(args)
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    quiet = args.quiet
+    _STOP.clear()
+    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    # EventsExecutor: ~3x the lockstep rate of the SingleThreadedExecutor here; but in rclpy 7.1.6 it
+    # cannot await coroutine callbacks (the planner's service) nor call subscriptions that take
+    # MessageInfo (the recorder's): SystemError. So planning always, and recording, use the former.
+    executor = SingleThreadedExecutor()
+    loop_executor = EventsExecutor() if not args.bag else None
+    children = Children()
+    loop = Loop(executor, children)
+    nodes, recorder = [], None
+    try:
+        runner = rclpy.create_node("tsr_sil")
+        nodes.append(runner)
+        executor.add_node(runner)
+        check_graph_is_free(loop, runner)
+        mon = Monitor(runner, 1.0 / args.rate)
+        if args.bag:
+            from tsr_msgs_py.recorder_node import BagRecorder
+            args.bag.parent.mkdir(parents=True, exist_ok=True)
+            recorder = BagRecorder("tsr_bag_recorder", str(args.bag), topics=args.bag_topics)
+            executor.add_node(recorder)
+            nodes.append(recorder)
+        ctrl_values = controller_overrides(args.controller, args.schedule, args.rate)
+        ctrl_values.update(args.controller_extra)
+        plant = controller = planner = None
+        if args.processes:
+            start_processes(args, ctrl_values, children)
+        else:
+            from .controller_node import ControllerNode
+            from tsr_plant.plant_node import PlantNode
+            try:
+                controller = ControllerNode(parameter_overrides=_to_params(ctrl_values))
+                plant = PlantNode(parameter_overrides=_to_params(plant_values(args, 1e6)))
+            except Exception as exc:
+                raise UsageError(f"node parameters refused: {exc}") from None
+            nodes += [controller, plant]
+            for n in (controller, plant):
+                executor.add_node(n)
+            if args.plan is None:
+                from tsr_planner.planner_node import PlannerNode
+                try:
+                    planner = PlannerNode(parameter_overrides=_to_params(planner_values(args)))
+                except Exception as exc:
+                    raise UsageError(f"planner parameters refused: {exc}") from None
+                nodes.append(planner)
+                executor.add_node(planner)
+        # plan
+        t0 = time.monotonic()
+        if args.plan is not None:
+            saved = args.saved_plan
+            pub = runner.create_publisher(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)
+            pub.publish(saved.to_msg())
+            mon.plan_info = {k: v for k, v in saved.info.items() if not isinstance(v, (list, dict))}
+            _progress(f"using saved plan {args.plan}", quiet)
+        else:
+            _progress(f"planning on the {args.model} model ...", quiet)
+            ok, message = _call_trigger(loop, runner, topics.PLAN_SERVICE, args.timeout)
+            if not ok:
+                raise RuntimeError(f"planning failed: {message}")
+            _progress(f"plan: {message}", quiet)
+        loop.until(lambda: mon.trajectory is not None, 30, "the trajectory")
+        if args.plan is None:
+            # the runner re-serves the active plan (latched): a controller restarted after the planner
+            # died still gets it
+            pub = runner.create_publisher(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)
+            pub.publish(mon.trajectory_msg)
+        tf = float(mon.trajectory.t[-1])
+        args.tf_used = tf
+        plan_wall = time.monotonic() - t0
+        # configure and start the plant
+        if args.processes:
+            set_remote_parameters(loop, runner, "/plant", {"end_time_s": tf})
+        else:
+            plant.set_parameters(_to_params({"end_time_s": tf}))
+            loop.until(lambda: controller.trajectory is not None, 30, "the controller's trajectory")
+        loop.until(lambda: runner.count_publishers(topics.STATE) >= 1
+                   and runner.count_publishers(topics.COMMAND) >= 1, 30, "plant and controller")
+        recorded = recorder.recorded_topics if recorder is not None else []
+        state_subs = 2 + (topics.STATE in recorded)  # controller, monitor, recorder
+        command_subs = 1 + (topics.COMMAND in recorded)  # plant, recorder
+        loop.until(lambda: runner.count_subscribers(topics.STATE) >= state_subs
+                   and runner.count_subscribers(topics.COMMAND) >= command_subs, 30, "subscribers")
+        _progress(f"closed loop to t_f = {tf:.1f} s at {args.rate:g} Hz ({args.plant_model} plant, "
+                  f"{args.controller} control)", quiet)
+        if loop_executor is not None:
+            for n in nodes:
+                if n is not planner:
+                    executor.remove_node(n)
+                    loop_executor.add_node(n)
+            loop.executor = loop_executor
+        t1 = time.monotonic()
+        ok, message = _call_trigger(loop, runner, topics.PLANT_START_SERVICE, 30)
+        if not ok:
+            raise RuntimeError(f"plant did not start: {message}")
+        wall = _fly(loop, mon, tf, args, t1, quiet)
+        # the input applied over the last period arrives after the last state
+        last_k = mon.states.last_k
+        try:
+            loop.until(lambda: mon.applied.missing(last_k - 1) == 0, END_GRACE_S, "the last applied command")
+        except TimeoutError:
+            pass  # reported as missing in the summary
+        d = float(args.plant_overrides.get("d", model.Params().d))
+        out = summarize(mon, d, wall, args, args.plant_model)
+        out.update(_run_info(args, mon, wall))
+        out["plan_wall_s"] = plan_wall
+        if mon.diverged:
+            out["diverged"] = mon.diverged
+        return out
+    finally:
+        if recorder is not None:
+            from tsr_msgs_py.recorder_node import drain
+            try:
+                drain(loop.executor, recorder)
+            except Exception as exc:
+                _progress(f"bag drain stopped early: {exc!r}", quiet)
+            recorder.close()  # finalize the bag also after a signal or a failure
+            _progress(f"bag {args.bag} closed: {sum(recorder.counts().values())} messages", quiet)
+        children.stop()
+        executor.shutdown()
+        if loop_executor is not None:
+            loop_executor.shutdown()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _fly(loop: Loop, mon: Monitor, tf: float, args, t1: float, quiet: bool) -> float:
+    """Spin until the plant finished and every state up to t_f arrived (or the grace after the end ran out)."""
+    last_k = int(round(tf * args.rate))
+    last_report = t1
+    deadline = t1 + args.timeout
+    finished_at = None
+    while True:
+        loop.once()
+        now = time.monotonic()
+        if mon.diverged:
+            break
+        if mon.finished:
+            if mon.states.missing(last_k) == 0:
+                break
+            finished_at = finished_at or now
+            if now - finished_at > END_GRACE_S:
+                break  # samples lost on the way: counted in the summary, not waited for
+        if now > deadline:
+            raise TimeoutError(f"closed loop did not finish within {args.timeout:g} s "
+                               f"(last state at t = {mon.latest_state_time():.1f} s of {tf:.1f} s)")
+        if not quiet and now - last_report > 2.0:
+            last_report = now
+            _progress(f"t = {mon.latest_state_time():7.1f} / {tf:.1f} s", quiet)
+    return time.monotonic() - t1
+
+
+def _run_info(args, mon: Monitor, wall_s: float) -> dict:
+    traj = mon.trajectory
+    sim = mon.latest_state_time()
+    steps = max(0, len(mon.states) - 1)
+    out = {
+        "scenario": args.scenario, "deviation": bool(args.deviation),
+        "plan_model": str(mon.plan_info.get("model", args.model)),
+        "plant_model": args.plant_model, "controller": args.controller, "gain_schedule": args.schedule,
+        "rate_hz": args.rate, "processes": bool(args.processes),
+        "plan": dict(mon.plan_info),
+        "plant_param": dict(args.plant_overrides),
+        "tf_s": float(traj.t[-1]) if traj is not None else None,
+        "wall_s": wall_s, "real_time_factor": sim / wall_s if wall_s > 0 else None,
+        "steps_per_s": steps / wall_s if wall_s > 0 else None,
+    }
+    if args.bag:
+        out["bag"] = str(args.bag)
+    return out
 
 
 def format_summary(s: dict) -> str:
@@ -384,10 +476,12 @@ def format_summary(s: dict) -> str:
         f"final error to capture point: C {s['final_error_C_m'] * 1e3:.1f} mm, B {s['final_error_B_m']:.3f} m",
     ]
     if "max_error_l" in s:
+        settled = s.get("settling_time_s")
+        settled = f"{settled:.1f} s" if isinstance(settled, (int, float)) and math.isfinite(settled) else "never"
         lines.append(f"tracking error max / rms: l {s['max_error_l']:.4f} / {s['rms_error_l']:.4f} m, "
                      f"theta {s['max_error_theta']:.2e} / {s['rms_error_theta']:.2e} rad, "
                      f"phi {s['max_error_phi']:.2e} / {s['rms_error_phi']:.2e} rad; "
-                     f"settled (C within 0.05 m) at {s['settling_time_s']:.1f} s")
+                     f"settled (C within 0.05 m) at {settled}")
     lines.append(f"fuel: F_Bx {f['F_Bx']:.3f}, F_Bz {f['F_Bz']:.3f}, F_M {f['F_M']:.3f}, total {f['total']:.3f} N s;"
                  f" J = {f['J']:.4f} N^2 s")
     sat = ", ".join(f"{k} {v:.1f}%" for k, v in s["saturation_percent"].items())
@@ -395,8 +489,17 @@ def format_summary(s: dict) -> str:
     lines.append(f"saturation (applied input on a limit): {sat}; clipped by the controller: {clipped}")
     if s["lockstep_timeouts"] or s["rejected_commands"]:
         lines.append(f"WARNING: {s['lockstep_timeouts']} lockstep timeouts, {s['rejected_commands']} rejected commands")
-    lines.append(f"tether tension at C: min {s['min_tether_tension_N']:.4f} N, slack (< 0) {s['slack_percent']:.1f}% "
-                 "of the periods")
+    st = s.get("stream", {})
+    ignored = sum(st.get("states_ignored", {}).values()) + sum(st.get("applied_ignored", {}).values())
+    if st.get("states_missing") or ignored or st.get("trajectories_rejected"):
+        lines.append(f"WARNING: {st.get('states_missing')} states missing; ignored {st.get('states_ignored')} states, "
+                     f"{st.get('applied_ignored')} applied commands, {st.get('trajectories_rejected')} trajectories"
+                     f" (last: {st.get('last_ignored_reason')})")
+    if s.get("min_tether_tension_N") is not None:
+        lines.append(f"tether tension at C: min {s['min_tether_tension_N']:.4f} N, slack (< 0) "
+                     f"{s['slack_percent']:.1f}% of the periods")
+    if s.get("diverged"):
+        lines.append(f"WARNING: plant {s['diverged']}")
     lines.append(f"wall {s['wall_s']:.2f} s, real-time factor {s['real_time_factor']:.0f}x, "
                  f"{s['steps_per_s']:.0f} steps/s")
     if s.get("bag"):
@@ -404,23 +507,36 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
+def _fail(args, message: str, code: int) -> int:
+    if getattr(args, "json", False):
+        print(json.dumps({"status": "failure", "reason": message}))
+    else:
+        print(f"tsr-sil: {message}", file=sys.stderr)
+    return code
+
+
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.rate <= 0:
-        print("tsr-sil: --rate must be > 0", file=sys.stderr)
-        return 2
     try:
-        summary = run(args)
-    except (RuntimeError, TimeoutError) as exc:
-        print(json.dumps({"status": "failure", "reason": str(exc)}) if args.json else f"tsr-sil: {exc}",
-              file=sys.stdout if args.json else sys.stderr)
-        return 1
+        args = build_parser().parse_args(argv)
+        try:
+            validate(args)
+        except UsageError as exc:
+            print(f"tsr-sil: {exc}", file=sys.stderr)
+            return 2
+        try:
+            summary = run(args)
+        except UsageError as exc:
+            print(f"tsr-sil: {exc}", file=sys.stderr)
+            return 2
+        except (RuntimeError, TimeoutError, ChildDied) as exc:
+            return _fail(args, str(exc), 1)
+        summary["status"] = "diverged" if summary.get("diverged") else "success"
+        summary = json_safe(summary)
+        print(json.dumps(summary, allow_nan=False) if args.json else format_summary(summary))
+        return 0 if summary["status"] == "success" else 1
     except (KeyboardInterrupt, Interrupted):
         print("tsr-sil: interrupted; the bag (if any) is finalized", file=sys.stderr)
         return 130
-    summary["status"] = "success"
-    print(json.dumps(summary) if args.json else format_summary(summary))
-    return 0
 
 
 if __name__ == "__main__":

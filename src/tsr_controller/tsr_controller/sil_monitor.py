@@ -1,0 +1,203 @@
+"""What `tsr-sil` watches on the graph: the lockstep streams keyed by stamp, plan and plant status.
+
+Every listener validates without letting a bad message escape: an invalid, duplicate, off-grid or
+backwards-stamped sample is counted (with its last reason) and ignored, never fatal. Samples are
+kept by their period index k (stamp = k * control period), so extra messages never count as steps.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# stamps within this of the grid count as on it (seconds_to_stamp rounds to the nanosecond)
+GRID_TOLERANCE_NS = 1000
+
+
+class StampedStream:
+    """First valid sample per period index k of one lockstep stream, with the counts of what was ignored."""
+
+    def __init__(self, period_ns: int):
+        self.period_ns = int(period_ns)
+        self.by_k: dict[int, np.ndarray] = {}
+        self.last_k = -1
+        self.ignored = {"invalid": 0, "duplicate": 0, "backwards": 0, "off_grid": 0}
+        self.last_problem = ""
+
+    def reject(self, kind: str, problem: str) -> None:
+        self.ignored[kind] += 1
+        self.last_problem = problem
+
+    def add(self, stamp_ns: int, row: np.ndarray) -> bool:
+        half = self.period_ns // 2
+        k, rem = divmod(stamp_ns + half, self.period_ns)
+        if abs(rem - half) > GRID_TOLERANCE_NS:
+            self.reject("off_grid", f"stamp {stamp_ns * 1e-9:.9f} s is not on the {self.period_ns * 1e-9:g} s grid")
+            return False
+        if k in self.by_k:
+            self.reject("duplicate", f"second sample stamped {stamp_ns * 1e-9:.3f} s")
+            return False
+        if k < self.last_k:
+            self.reject("backwards", f"stamp {stamp_ns * 1e-9:.3f} s after {self.last_k * self.period_ns * 1e-9:.3f} s")
+            return False
+        self.by_k[k] = row
+        self.last_k = k
+        return True
+
+    def __len__(self) -> int:
+        return len(self.by_k)
+
+    def missing(self, up_to_k: int) -> int:
+        """Periods 0..up_to_k without a sample."""
+        return sum(1 for k in range(up_to_k + 1) if k not in self.by_k)
+
+    @property
+    def total_ignored(self) -> int:
+        return sum(self.ignored.values())
+
+
+class Monitor:
+    """Collects states, applied inputs, the trajectory and the status topics from the graph."""
+
+    def __init__(self, node, period_s: float):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import JointTrajectory
+        from tsr_msgs_py import topics
+
+        self.period_ns = int(round(period_s * 1e9))
+        self.states = StampedStream(self.period_ns)
+        self.applied = StampedStream(self.period_ns)
+        self.trajectory = None
+        self.trajectory_msg = None
+        self.rejected_trajectories = 0
+        self.last_trajectory_problem = ""
+        self.plant_status: list = []
+        self.plan_info: dict = {}
+        self.diagnostics: dict[str, dict] = {}  # last values per status name (tsr_plant, tsr_controller)
+        self.listener_errors = 0  # anything else a listener caught (never raised into the executor)
+        depth = topics.MONITOR_DEPTH if hasattr(topics, "MONITOR_DEPTH") else 10000
+        node.create_subscription(JointState, topics.STATE, self._on_state, depth)
+        node.create_subscription(JointState, topics.APPLIED_COMMAND, self._on_applied, depth)
+        node.create_subscription(JointTrajectory, topics.TRAJECTORY, self._on_traj, topics.TRAJECTORY_QOS)
+        node.create_subscription(DiagnosticArray, topics.PLANT_STATUS, self._guard(self._on_plant_status),
+                                 topics.STATUS_QOS)
+        node.create_subscription(DiagnosticArray, topics.PLANNER_STATUS, self._guard(self._on_plan_status),
+                                 topics.STATUS_QOS)
+        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._guard(self._on_diagnostics), 1000)
+        self._logger = node.get_logger()
+
+    def _guard(self, callback):
+        def guarded(msg):
+            try:
+                callback(msg)
+            except Exception as exc:  # a listener must never take the runner down
+                self.listener_errors += 1
+                self._logger.warning(f"ignored a message: {exc!r}")
+        return guarded
+
+    def _on_plant_status(self, msg):
+        self.plant_status.extend(msg.status)
+
+    def _on_diagnostics(self, msg):
+        from tsr_msgs_py.views import diagnostic_values
+        for status in msg.status:
+            self.diagnostics[status.name] = diagnostic_values(status)
+
+    def _on_plan_status(self, msg):
+        from tsr_msgs_py.views import diagnostic_values
+        for status in msg.status:
+            self.plan_info = diagnostic_values(status)
+
+    def _on_stamped(self, stream: StampedStream, msg, parse, what: str):
+        from tsr_msgs_py.views import ValidationError, stamp_to_nanoseconds
+        try:
+            sample = parse(msg)
+            row = np.concatenate([[sample.t], sample.x if hasattr(sample, "x") else sample.u])
+            stream.add(stamp_to_nanoseconds(msg.header.stamp), row)
+        except (ValidationError, ValueError, TypeError, AttributeError, OverflowError) as exc:
+            stream.reject("invalid", f"{what}: {exc}")
+
+    def _on_state(self, msg):
+        from tsr_msgs_py.views import State
+        self._on_stamped(self.states, msg, State.from_msg, "state")
+
+    def _on_applied(self, msg):
+        from tsr_msgs_py.views import Command
+        self._on_stamped(self.applied, msg, Command.from_msg, "applied command")
+
+    def _on_traj(self, msg):
+        from tsr_msgs_py.views import Trajectory
+        try:
+            self.trajectory = Trajectory.from_msg(msg)
+            self.trajectory_msg = msg
+        except Exception as exc:
+            self.rejected_trajectories += 1
+            self.last_trajectory_problem = str(exc)
+            self._logger.warning(f"trajectory rejected: {exc}")
+
+    @property
+    def finished(self) -> bool:
+        return any(s.message.startswith(("finished", "diverged")) for s in self.plant_status)
+
+    @property
+    def diverged(self) -> str:
+        return next((s.message for s in self.plant_status if s.message.startswith("diverged")), "")
+
+    def latest_state_time(self) -> float:
+        return self.states.last_k * self.period_ns * 1e-9 if self.states.last_k >= 0 else 0.0
+
+    def aligned(self) -> tuple[np.ndarray, np.ndarray]:
+        """States at k = 0..K and the inputs applied over [t_k, t_k+1), on the periods where both exist."""
+        ks = sorted(self.states.by_k)
+        states = np.array([self.states.by_k[k] for k in ks])
+        last = ks[-1] if ks else -1
+        rows = [k for k in ks if k < last and k in self.applied.by_k]
+        applied = np.array([self.applied.by_k[k] for k in rows]) if rows else np.zeros((0, 5))
+        return states, applied
+
+
+def summarize(mon: Monitor, d: float, wall_s: float, args, plant_variant: str) -> dict:
+    from tsr_msgs_py import metrics
+    from tsr_plant import model
+
+    states, applied = mon.aligned()
+    n = min(len(states) - 1, len(applied))
+    out = metrics.summary(states[:, 0], states[:, 1:], applied[:n, 1:], d, mon.trajectory)
+    plant_diag = mon.diagnostics.get("tsr_plant", {})
+    ctrl_diag = mon.diagnostics.get("tsr_controller", {})
+    out["lockstep_timeouts"] = int(float(plant_diag.get("lockstep_timeouts", -1)))
+    out["rejected_commands"] = int(float(plant_diag.get("rejected_commands", -1)))
+    out["controller_clipped_percent"] = {
+        name: 100.0 * int(float(ctrl_diag.get(f"saturated_steps_{name}", 0))) / max(1, n)
+        for name in model.INPUT_NAMES}
+    if plant_variant in model.VARIANTS:
+        tension = np.array([model.tether_force_at_C(x, u, plant_variant)[0]
+                            for x, u in zip(states[:n, 1:], applied[:n, 1:])])
+        out["min_tether_tension_N"] = float(tension.min()) if tension.size else None
+        out["slack_percent"] = 100.0 * float(np.mean(tension < 0)) if tension.size else None
+    expected_k = int(round(float(args.tf_used) * 1e9 / mon.period_ns)) if getattr(args, "tf_used", None) else -1
+    out["stream"] = {
+        "states_received": len(mon.states), "applied_received": len(mon.applied),
+        "states_missing": mon.states.missing(expected_k) if expected_k >= 0 else None,
+        "states_ignored": dict(mon.states.ignored), "applied_ignored": dict(mon.applied.ignored),
+        "last_ignored_reason": mon.states.last_problem or mon.applied.last_problem,
+        "trajectories_rejected": mon.rejected_trajectories, "listener_errors": mon.listener_errors,
+    }
+    out["steps"] = max(0, len(states) - 1)
+    return out
+
+
+def json_safe(value):
+    """The summary as strict JSON: NaN and infinities become null."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        return json_safe(value.item())
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    return value
