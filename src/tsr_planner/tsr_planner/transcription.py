@@ -20,6 +20,7 @@ an NLP costs only index bookkeeping. `reference_nlp` builds the plain SX NLP; th
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 
@@ -92,6 +93,51 @@ def _assembly(n_nz, nz_index, value_index, n_values):
     return ca.DM(sp, 1.0)
 
 
+@dataclasses.dataclass
+class _Collocation:
+    """Per collocation point of a mesh: interval fraction and LGR weight; the LGR differentiation matrices as
+    triplets (point i, support node j, value)."""
+
+    fraction: np.ndarray
+    weight: np.ndarray
+    d_i: np.ndarray
+    d_j: np.ndarray
+    d_v: np.ndarray
+
+    @classmethod
+    def of(cls, mesh) -> "_Collocation":
+        nc = mesh.n_collocation
+        frac, wts = np.empty(nc), np.empty(nc)
+        d_i, d_j, d_v = [], [], []
+        for k, deg in enumerate(mesh.degrees):
+            o = mesh.offsets[k]
+            frac[o:o + deg] = mesh.fractions[k]
+            wts[o:o + deg] = lgr.weights(deg)
+            dk = lgr.radau_differentiation(deg)
+            ii, jj = np.nonzero(np.abs(dk) > 0)
+            d_i.append(o + ii)
+            d_j.append(o + jj)
+            d_v.append(dk[ii, jj])
+        return cls(frac, wts, np.concatenate(d_i), np.concatenate(d_j), np.concatenate(d_v))
+
+
+@dataclasses.dataclass
+class _Symbols:
+    """Symbolic NLP inputs and the node-wise quantities every part of the NLP uses."""
+
+    z: ca.MX  # decision vector
+    par: ca.MX  # parameters
+    lam_f: ca.MX  # objective multiplier
+    lam_g: ca.MX  # constraint multipliers
+    XS: ca.MX  # 6 x nc scaled states at the collocation points
+    US: ca.MX  # 4 x nc scaled controls
+    x_nodes: ca.MX  # 6 x (nc + 1) scaled states at all state nodes
+    tf: ca.MX
+    half_frac: ca.DM  # 1 x nc, fraction / 2
+    c: ca.MX  # 1 x nc, c_i = tf * fraction / 2
+    cw: ca.MX  # 1 x nc, c_i w_i (objective quadrature factor)
+
+
 class Transcription:
     """The LGR NLP of one mesh, model variant and tf mode; IPOPT solvers are created on first use and kept."""
 
@@ -105,133 +151,146 @@ class Transcription:
         self.n_vars = N_W * nc + N_X + (1 if free_tf else 0)
         self.n_defects = N_X * nc
         self.n_con = self.n_defects + (nc if self.tension else 0)
-        n, ng, nd = self.n_vars, self.n_con, self.n_defects
-        itf = n - 1
+        col = _Collocation.of(mesh)
+        self.interval_fraction, self.weights = col.fraction, col.weight
+        s = self._symbols(col)
+        g, g_jac, node = self._constraints(s, col)
+        obj = (ca.mtimes(node["q"], s.cw.T) + s.par[7] * s.tf) * s.par[10]
+        jac = self._constraint_jacobian(s, col, node)
+        grad = self._objective_gradient(s, col, node)
+        hess = self._lagrangian_hessian(s, col)
+        self._define_functions(s, obj, g, g_jac, jac, grad, hess, node)
+        self._solvers = {}
+        self.build_time_s = time.perf_counter() - t0
 
-        # per collocation point: interval fraction and LGR weight; D as triplets (point i, support node j, value)
-        frac = np.empty(nc)
-        wts = np.empty(nc)
-        d_i, d_j, d_v = [], [], []
-        for k, deg in enumerate(mesh.degrees):
-            o = mesh.offsets[k]
-            frac[o:o + deg] = mesh.fractions[k]
-            wts[o:o + deg] = lgr.weights(deg)
-            dk = lgr.radau_differentiation(deg)
-            ii, jj = np.nonzero(np.abs(dk) > 0)
-            d_i.append(o + ii)
-            d_j.append(o + jj)
-            d_v.append(dk[ii, jj])
-        d_i, d_j, d_v = np.concatenate(d_i), np.concatenate(d_j), np.concatenate(d_v)
-        self.interval_fraction, self.weights = frac, wts
-        x_index = np.concatenate([N_W * np.arange(nc), [N_W * nc]])  # first variable of each state node
-
-        dyn, first, cost, second, jsp, hsp = node_functions(variant)
-        dyn_map, first_map, cost_map, second_map = dyn.map(nc), first.map(nc), cost.map(nc), second.map(nc)
-        jr, jc = np.array(jsp.get_triplet()[0]), np.array(jsp.get_triplet()[1])
-        hr, hc = np.array(hsp.get_triplet()[0]), np.array(hsp.get_triplet()[1])
-        nj, nh = jr.size, hr.size
-
-        z = ca.MX.sym("z", n)
+    # --- construction steps
+    def _symbols(self, col: _Collocation) -> _Symbols:
+        nc = self.nc
+        z = ca.MX.sym("z", self.n_vars)
         par = ca.MX.sym("par", N_PAR)
-        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_con)
         W = ca.reshape(z[:N_W * nc], N_W, nc)
         XS, US = W[:N_X, :], W[N_X:, :]
         x_nodes = ca.horzcat(XS, z[N_W * nc:N_W * nc + N_X])  # 6 x (nc + 1)
-        tf = z[itf] * TF_SCALE if free_tf else par[6]
-        half_frac = ca.DM(0.5 * frac).T  # 1 x nc
+        tf = z[self.n_vars - 1] * TF_SCALE if self.free_tf else par[6]
+        half_frac = ca.DM(0.5 * col.fraction).T  # 1 x nc
         c = tf * half_frac  # c_i = tf * fraction / 2
-        cw = c * ca.DM(wts).T  # quadrature factor of the objective
-        phi_only = dyn_map(XS, US, par[:6])  # for g
-        phi, jphi = first_map(XS, US, par[:6])  # for the Jacobian
-        q, gq = cost_map(US, par[8], par[9])
+        cw = c * ca.DM(col.weight).T  # quadrature factor of the objective
+        return _Symbols(z, par, lam_f, lam_g, XS, US, x_nodes, tf, half_frac, c, cw)
 
+    def _constraints(self, s: _Symbols, col: _Collocation):
+        """Constraint vector g (scaled defects, then tension rows), the same from the Jacobian's node functions
+        (g_jac, shares their evaluation), and the node-wise values the derivatives reuse."""
+        nc = self.nc
+        dyn, first, cost, _, _, _ = node_functions(self.variant)
+        phi_only = dyn.map(nc)(s.XS, s.US, s.par[:6])  # for g
+        phi, jphi = first.map(nc)(s.XS, s.US, s.par[:6])  # for the Jacobian
+        q, gq = cost.map(nc)(s.US, s.par[8], s.par[9])
+        node = {"phi": phi, "jphi": jphi, "q": q, "gq": gq}
         # defects: linear D part as a constant sparse matrix on the state nodes, nonlinear part per node
-        d_mat = ca.DM(ca.Sparsity.triplet(self.n_nodes, nc, d_j.tolist(), d_i.tolist()), d_v)
-        linear = ca.mtimes(x_nodes, d_mat)
-        g = ca.vec(linear - phi_only * ca.repmat(c, N_X, 1))
-        g_jac = ca.vec(linear - phi * ca.repmat(c, N_X, 1))
+        d_mat = ca.DM(ca.Sparsity.triplet(self.n_nodes, nc, col.d_j.tolist(), col.d_i.tolist()), col.d_v)
+        linear = ca.mtimes(s.x_nodes, d_mat)
+        g = ca.vec(linear - phi_only * ca.repmat(s.c, N_X, 1))
+        g_jac = ca.vec(linear - phi * ca.repmat(s.c, N_X, 1))
         if self.tension:
-            t_val, t_first, t_second, tjsp, thsp = tension_functions(variant)
-            t_only = t_val.map(nc)(XS, US, par[:6])  # 1 x nc
-            t_g, t_jac = t_first.map(nc)(XS, US, par[:6])
+            t_val, t_first, _, _, _ = tension_functions(self.variant)
+            t_only = t_val.map(nc)(s.XS, s.US, s.par[:6])  # 1 x nc
+            t_g, t_jac = t_first.map(nc)(s.XS, s.US, s.par[:6])
             g = ca.vertcat(g, t_only.T)
             g_jac = ca.vertcat(g_jac, t_g.T)
-        obj = (ca.mtimes(q, cw.T) + par[7] * tf) * par[10]
+            node.update(t_only=t_only, t_jac=t_jac)
+        return g, g_jac, node
 
-        # constraint Jacobian: triplets (row, col) with a constant or a variable value
+    def _constraint_jacobian(self, s: _Symbols, col: _Collocation, node: dict) -> ca.MX:
+        """Sparse constraint Jacobian: triplets (row, col) with a constant (D part) or a node-function value."""
+        nc, nd, itf = self.nc, self.n_defects, self.n_vars - 1
+        _, _, _, _, jsp, _ = node_functions(self.variant)
+        jr, jc = np.array(jsp.get_triplet()[0]), np.array(jsp.get_triplet()[1])
+        nj = jr.size
+        x_index = np.concatenate([N_W * np.arange(nc), [N_W * nc]])  # first variable of each state node
         rows, cols, consts = [], [], []
         for r in range(N_X):  # D part: row 6 i + r, column of state r at node j
-            rows.append(N_X * d_i + r)
-            cols.append(x_index[d_j] + r)
-            consts.append(d_v)
+            rows.append(N_X * col.d_i + r)
+            cols.append(x_index[col.d_j] + r)
+            consts.append(col.d_v)
         n_const = sum(a.size for a in consts)
-        node = np.repeat(np.arange(nc), nj)
-        rows.append(N_X * node + np.tile(jr, nc))
-        cols.append(N_W * node + np.tile(jc, nc))
-        if free_tf:
+        node_of = np.repeat(np.arange(nc), nj)
+        rows.append(N_X * node_of + np.tile(jr, nc))
+        cols.append(N_W * node_of + np.tile(jc, nc))
+        if self.free_tf:
             rows.append(np.arange(nd))
             cols.append(np.full(nd, itf))
         if self.tension:  # row 6 nc + i, columns of (x~_i, u~_i); no tf dependence
-            tjc = np.array(tjsp.get_triplet()[1])
+            tjc = np.array(tension_functions(self.variant)[3].get_triplet()[1])
             node_t = np.repeat(np.arange(nc), tjc.size)
             rows.append(nd + node_t)
             cols.append(N_W * node_t + np.tile(tjc, nc))
         rows, cols = np.concatenate(rows), np.concatenate(cols)
-        jac_sp, jac_inv, jac_nnz = _coo_sparsity(ng, n, rows, cols)
+        jac_sp, jac_inv, jac_nnz = _coo_sparsity(self.n_con, self.n_vars, rows, cols)
         const_nz = np.zeros(jac_nnz)
         np.add.at(const_nz, jac_inv[:n_const], np.concatenate(consts))
-        var_values = [ca.vec(jphi * ca.repmat(-c, nj, 1))]
-        if free_tf:
-            var_values.append(ca.vec(phi * ca.repmat(-TF_SCALE * half_frac, N_X, 1)))
+        var_values = [ca.vec(node["jphi"] * ca.repmat(-s.c, nj, 1))]
+        if self.free_tf:
+            var_values.append(ca.vec(node["phi"] * ca.repmat(-TF_SCALE * s.half_frac, N_X, 1)))
         if self.tension:
-            var_values.append(ca.vec(t_jac))
+            var_values.append(ca.vec(node["t_jac"]))
         n_var = rows.size - n_const
         a_jac = _assembly(jac_nnz, jac_inv[n_const:], np.arange(n_var), n_var)
         jac_nz = ca.DM(const_nz) + ca.mtimes(a_jac, ca.vertcat(*var_values))
-        jac = ca.MX(jac_sp, jac_nz)
+        return ca.MX(jac_sp, jac_nz)
 
-        # objective gradient (dense)
-        grad_parts = [ca.vec(ca.vertcat(ca.DM.zeros(N_X, nc), gq * ca.repmat(cw, N_U, 1))), ca.DM.zeros(N_X, 1)]
-        if free_tf:
-            grad_parts.append(TF_SCALE * (ca.mtimes(q, (half_frac * ca.DM(wts).T).T) + par[7]))
-        grad = ca.vertcat(*grad_parts) * par[10]
+    def _objective_gradient(self, s: _Symbols, col: _Collocation, node: dict) -> ca.MX:
+        """Dense objective gradient (controls only, plus tf when free)."""
+        nc = self.nc
+        grad_parts = [ca.vec(ca.vertcat(ca.DM.zeros(N_X, nc), node["gq"] * ca.repmat(s.cw, N_U, 1))),
+                      ca.DM.zeros(N_X, 1)]
+        if self.free_tf:
+            grad_parts.append(TF_SCALE * (ca.mtimes(node["q"], (s.half_frac * ca.DM(col.weight).T).T) + s.par[7]))
+        return ca.vertcat(*grad_parts) * s.par[10]
 
-        # Lagrangian Hessian (upper triangle): node blocks, plus the tf column when tf is free
-        lam_nodes = ca.reshape(lam_g[:nd], N_X, nc)
-        a_obj = lam_f * par[10] * ca.DM(wts).T  # objective multiplier times quadrature weight, per node
-        h_nodes, vt = second_map(XS, US, par[:6], lam_nodes, a_obj, par[8], par[9])
+    def _lagrangian_hessian(self, s: _Symbols, col: _Collocation) -> ca.MX:
+        """Lagrangian Hessian (upper triangle): node blocks, plus the tf column when tf is free."""
+        nc, nd, itf, n = self.nc, self.n_defects, self.n_vars - 1, self.n_vars
+        _, _, _, second, _, hsp = node_functions(self.variant)
+        hr, hc = np.array(hsp.get_triplet()[0]), np.array(hsp.get_triplet()[1])
+        nh = hr.size
+        lam_nodes = ca.reshape(s.lam_g[:nd], N_X, nc)
+        a_obj = s.lam_f * s.par[10] * ca.DM(col.weight).T  # objective multiplier times quadrature weight, per node
+        h_nodes, vt = second.map(nc)(s.XS, s.US, s.par[:6], lam_nodes, a_obj, s.par[8], s.par[9])
         node_h = np.repeat(np.arange(nc), nh)
         hrows = [N_W * node_h + np.tile(hr, nc)]
         hcols = [N_W * node_h + np.tile(hc, nc)]
-        h_values = [ca.vec(h_nodes * ca.repmat(c, nh, 1))]
-        if free_tf:
+        h_values = [ca.vec(h_nodes * ca.repmat(s.c, nh, 1))]
+        if self.free_tf:
             # d2L / dtf~ dw_i = TF_SCALE fraction/2 (a w_i grad q - Jphi^T lam_i)  (vt already has a = lam_f w /cs)
             hrows.append(np.arange(N_W * nc))
             hcols.append(np.full(N_W * nc, itf))
-            h_values.append(ca.vec(vt * ca.repmat(TF_SCALE * half_frac, N_W, 1)))
+            h_values.append(ca.vec(vt * ca.repmat(TF_SCALE * s.half_frac, N_W, 1)))
         if self.tension:  # sum_i nu_i d2 T~_i / dw_i^2 (block diagonal, no tf term)
+            _, _, t_second, _, thsp = tension_functions(self.variant)
             thr, thc = np.array(thsp.get_triplet()[0]), np.array(thsp.get_triplet()[1])
             node_th = np.repeat(np.arange(nc), thr.size)
             hrows.append(N_W * node_th + np.tile(thr, nc))
             hcols.append(N_W * node_th + np.tile(thc, nc))
-            h_values.append(ca.vec(t_second.map(nc)(XS, US, par[:6], lam_g[nd:].T)))
+            h_values.append(ca.vec(t_second.map(nc)(s.XS, s.US, s.par[:6], s.lam_g[nd:].T)))
         hrows, hcols = np.concatenate(hrows), np.concatenate(hcols)
         hess_sp, hess_inv, hess_nnz = _coo_sparsity(n, n, hrows, hcols)
         a_hess = _assembly(hess_nnz, hess_inv, np.arange(hrows.size), hrows.size)
-        hess = ca.MX(hess_sp, ca.mtimes(a_hess, ca.vertcat(*h_values)))
+        return ca.MX(hess_sp, ca.mtimes(a_hess, ca.vertcat(*h_values)))
 
+    def _define_functions(self, s: _Symbols, obj, g, g_jac, jac, grad, hess, node: dict):
+        """The NLP and its derivative functions for IPOPT; cost terms and tensions for reporting."""
+        z, par = s.z, s.par
         self.nlp = {"x": z, "p": par, "f": obj, "g": g}
         self.fn_grad_f = ca.Function("nlp_grad_f", [z, par], [obj, grad], ["x", "p"], ["f", "grad"])
         self.fn_jac_g = ca.Function("nlp_jac_g", [z, par], [g_jac, jac], ["x", "p"], ["g", "jac"])
-        self.fn_hess_l = ca.Function("nlp_hess_l", [z, par, lam_f, lam_g], [hess],
+        self.fn_hess_l = ca.Function("nlp_hess_l", [z, par, s.lam_f, s.lam_g], [hess],
                                      ["x", "p", "lam_f", "lam_g"], ["hess"])
-        fuel = ca.mtimes(0.5 * ca.sum1((US[1:, :] * ca.DM(INPUT_SCALE[1:])) ** 2), cw.T)
-        reg = ca.mtimes((US[0, :] * INPUT_SCALE[0] - par[9]) ** 2, cw.T)
-        self.cost_terms = ca.Function("cost_terms", [z, par], [fuel, reg, tf])
+        fuel = ca.mtimes(0.5 * ca.sum1((s.US[1:, :] * ca.DM(INPUT_SCALE[1:])) ** 2), s.cw.T)
+        reg = ca.mtimes((s.US[0, :] * INPUT_SCALE[0] - par[9]) ** 2, s.cw.T)
+        self.cost_terms = ca.Function("cost_terms", [z, par], [fuel, reg, s.tf])
         if self.tension:
-            self.fn_tension = ca.Function("node_tensions", [z, par], [t_only.T * TENSION_SCALE])
-        self._solvers = {}
-        self.build_time_s = time.perf_counter() - t0
+            self.fn_tension = ca.Function("node_tensions", [z, par], [node["t_only"].T * TENSION_SCALE])
 
     def solver(self, warm: bool, tol: float | None = None, push: float = 1e-5):
         """IPOPT solver (cold, or warm start with bound pushes `push`; tolerance tol or the key's), created once
