@@ -1,7 +1,7 @@
 """`tsr-plan`: solve the chapter's approach OCP offline and print one JSON object.
 
     tsr-plan --scenario chapter [--model coupled|chapter|rod] [--tf SECONDS | --free-tf] [--out FILE] [--json]
-             [--min-tension N]
+             [--min-tension N] [--cost energy|fuel] [--reference-settings]
 
 stdout: one JSON object (status, reason, cost, tf, solve_time_s, iterations, mesh_intervals, error_estimate, model, ...);
         pretty-printed, or on one line with --json.
@@ -11,21 +11,39 @@ stderr: one progress line per mesh-refinement iteration.
         node_t, node_x, node_u (collocation nodes), mesh_fractions, mesh_degrees, mesh_boundaries_s and the
         refinement history history_intervals, history_nodes, history_max_error, history_cost.
         Load with Trajectory.load(FILE); numpy.load(FILE) gives the extra arrays.
-Exit status: 0 success, 1 planning failure, 2 bad arguments or settings.
+Exit status: 0 success, 1 planning failure, 2 bad arguments or settings: then one line on stderr naming the bad
+input ("tsr-plan: error: ..."), nothing on stdout, and nothing is solved (every argument, the settings and the --out
+location are checked first).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
 import sys
 
 import numpy as np
 
 
+# accepted ranges of the numeric options (the planner node's parameter ranges), closed intervals
+RANGES = {"tf": (1.0, 5000.0, "s"), "time_weight": (0.0, 100.0, "N^2"), "tol": (1e-9, 0.1, ""),
+          "reg": (0.0, 100.0, "N^2 s^4/m^2"), "max_wall_time": (0.05, 600.0, "s"), "min_tension": (0.0, 10.0, "N"),
+          "dt": (0.0, 60.0, "s")}
+
+
+class UsageError(Exception):
+    """A bad command-line input; the message names it."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage block
+        raise UsageError(message)
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tsr-plan", description="Minimum-fuel approach trajectory (LGR collocation, "
-                                "IPOPT, hp mesh refinement) for the tethered space robot.")
+    p = _Parser(prog="tsr-plan", description="Minimum-fuel approach trajectory (LGR collocation, "
+                "IPOPT, hp mesh refinement) for the tethered space robot.")
     p.add_argument("--scenario", default="chapter", choices=["chapter"], help="scenario (section 5.3 of the chapter)")
     p.add_argument("--model", default="coupled", choices=["coupled", "chapter", "rod"], help="model variant")
     tf = p.add_mutually_exclusive_group()
@@ -39,6 +57,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-wall-time", type=float, help="wall-time limit [s]")
     p.add_argument("--min-tension", type=float, metavar="N", help="keep the tether taut: tension at C >= N newtons "
                    "at every collocation point (default: no tension constraint)")
+    p.add_argument("--cost", default="energy", choices=["energy", "fuel"], help="energy: the chapter's "
+                   "int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt; fuel: int (|F_Bx| + |F_Bz| + |F_M|) dt (propellant)")
+    p.add_argument("--reference-settings", action="store_true", help="the planner's behaviour before the speed "
+                   "options (every refinement step solved, no mesh reuse): for comparisons")
     p.add_argument("--out", metavar="FILE", help="write the trajectory (npz, see module doc)")
     p.add_argument("--dt", type=float, default=1.0, help="resampling step of --out [s] (0: collocation nodes)")
     p.add_argument("--json", action="store_true", help="print the JSON object on one line")
@@ -64,13 +86,37 @@ def _clean(obj):
     return obj
 
 
-def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
-    from tsr_plant import scenario
+def _check_numbers(args) -> None:
+    for name, (lo, hi, unit) in RANGES.items():
+        value = getattr(args, name)
+        if value is None:
+            continue
+        flag = "--" + name.replace("_", "-")
+        if not math.isfinite(value):
+            raise UsageError(f"{flag}={value}: must be a finite number")
+        if not lo <= value <= hi:
+            raise UsageError(f"{flag}={value:g}: must be in [{lo:g}, {hi:g}]" + (f" {unit}" if unit else ""))
 
-    from .ocp import Planner, PlannerConfig, PlannerConfigError, node_tensions
 
-    settings = {"model": args.model}
+def _check_out(path: str) -> None:
+    """--out must name a file that can be created (or overwritten) now, before the solve."""
+    if os.path.isdir(path):
+        raise UsageError(f"--out {path}: is a directory")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise UsageError(f"--out {path}: directory {parent} does not exist")
+    existed = os.path.exists(path)
+    try:
+        with open(path, "ab"):
+            pass
+    except OSError as exc:
+        raise UsageError(f"--out {path}: cannot write there ({exc.strerror or exc})") from None
+    if not existed:
+        os.remove(path)
+
+
+def _settings(args, scenario) -> dict:
+    settings = {"model": args.model, "cost": args.cost}
     if args.deviation:
         settings["x0"] = tuple(scenario.initial_state(deviation=True))
     if args.tf is not None:
@@ -81,16 +127,37 @@ def main(argv=None) -> int:
                       ("max_wall_time", "max_wall_time_s"), ("min_tension", "min_tether_tension_N")):
         if getattr(args, name) is not None:
             settings[key] = getattr(args, name)
+    return settings
+
+
+def _fail(message: str) -> int:
+    print(f"tsr-plan: error: {' '.join(str(message).split())}", file=sys.stderr, flush=True)
+    return 2
+
+
+def main(argv=None) -> int:
     try:
-        cfg = PlannerConfig(**settings)
+        args = _parser().parse_args(argv)
+        _check_numbers(args)
+        if args.out:
+            _check_out(args.out)
+    except UsageError as exc:
+        return _fail(exc)
+    from tsr_plant import scenario
+
+    from .ocp import Planner, PlannerConfig, PlannerConfigError, node_tensions
+
+    try:
+        settings = _settings(args, scenario)
+        cfg = PlannerConfig.reference(**settings) if args.reference_settings else PlannerConfig(**settings)
     except PlannerConfigError as exc:
-        print(json.dumps({"status": "failure", "reason": f"bad settings: {exc}", "model": args.model}))
-        return 2
+        return _fail(f"bad settings: {exc}")
     result = Planner(cfg, progress=None if args.quiet else _progress).plan()
     out = result.summary()
     out["scenario"] = args.scenario
     out["free_tf"] = cfg.free_tf
     out["min_tether_tension_N"] = cfg.min_tether_tension_N
+    out["cost_kind"] = cfg.cost
     if result.ok:
         u0 = result.dense(1.0).u[:, 0]
         out["deploy_accel_total_variation"] = float(np.sum(np.abs(np.diff(u0))))

@@ -51,14 +51,15 @@ class _SolverCache:
         self.size = size
         self.hits = self.misses = 0
 
-    def get(self, mesh: Mesh, variant: str, free_tf: bool, solver_key: tuple, tension: bool = False) -> Transcription:
-        key = (mesh, variant, free_tf, solver_key, bool(tension))
+    def get(self, mesh: Mesh, variant: str, free_tf: bool, solver_key: tuple, tension: bool = False,
+            cost: tuple = ("energy",)) -> Transcription:
+        key = (mesh, variant, free_tf, solver_key, bool(tension), tuple(cost))
         with self._lock:
             if key in self._items:
                 self._items.move_to_end(key)
                 self.hits += 1
                 return self._items[key]
-        tr = Transcription(mesh, variant, free_tf, solver_key, tension=bool(tension))  # build outside the lock
+        tr = Transcription(mesh, variant, free_tf, solver_key, tension=bool(tension), cost=cost)  # outside the lock
         with self._lock:
             self.misses += 1
             self._items[key] = tr
@@ -74,6 +75,33 @@ class _SolverCache:
 SOLVER_CACHE = _SolverCache()
 
 
+class _MeshMemory:
+    """Last accepted mesh of each cold-planned problem (PlannerConfig.problem_key), shared by the process."""
+
+    def __init__(self, size=32):
+        self._items: collections.OrderedDict = collections.OrderedDict()
+        self._lock = threading.Lock()
+        self.size = size
+
+    def get(self, key) -> Mesh | None:
+        with self._lock:
+            return self._items.get(key)
+
+    def put(self, key, mesh: Mesh):
+        with self._lock:
+            self._items[key] = mesh
+            self._items.move_to_end(key)
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+
+    def clear(self):
+        with self._lock:
+            self._items.clear()
+
+
+MESH_MEMORY = _MeshMemory()
+
+
 # ------------------------------------------------------------------------------------- result
 @dataclasses.dataclass
 class PlanResult:
@@ -83,7 +111,8 @@ class PlanResult:
     reason: str
     ipopt_status: str
     model: str
-    cost: float  # fuel J = int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt [N^2 s]
+    cost: float  # the objective's physical term: J = int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt [N^2 s] (cost
+    # "energy") or int sum |F_i| dt [N s] with the smoothed |F| (cost "fuel")
     objective: float  # J + regularization + time term
     regularization: float  # eps * int (l_ddot0 - ref)^2 dt
     tf: float
@@ -98,6 +127,9 @@ class PlanResult:
     config: PlannerConfig | None = None
     warm_data: dict | None = None  # z, lam_x, lam_g for warm starts
     max_bound_violation: float = float("nan")
+    cost_kind: str = "energy"  # PlannerConfig.cost
+    energy_N2s: float = float("nan")  # int 1/2 sum F^2 dt, whatever the objective
+    fuel_Ns: float = float("nan")  # int sum |F_i| dt (LGR quadrature of |F|), whatever the objective
 
     @property
     def ok(self) -> bool:
@@ -112,7 +144,8 @@ class PlanResult:
                 "mesh_intervals": m.get("intervals", 0), "mesh_nodes": m.get("nodes", 0),
                 "mesh_degree_max": m.get("degree_max", 0), "error_estimate": _num(self.error_estimate),
                 "mesh_converged": self.mesh_converged, "refinements": max(0, len(self.mesh_history) - 1),
-                "max_bound_violation": _num(self.max_bound_violation)}
+                "max_bound_violation": _num(self.max_bound_violation), "cost_kind": self.cost_kind,
+                "energy_N2s": _num(self.energy_N2s), "fuel_Ns": _num(self.fuel_Ns)}
 
     def dense(self, dt: float = 1.0, start_time: float = 0.0):
         """Trajectory resampled every `dt` s, plus all collocation nodes and interval boundaries, from the collocation
@@ -177,13 +210,15 @@ class _MeshSolve:
     """Outcome of one converged NLP solve on one mesh."""
 
     sol: CollocationSolution
-    fuel: float
+    fuel_or_energy: float  # the objective's physical term: energy (cost "energy") or smoothed fuel (cost "fuel")
     reg: float
     objective: float
     ipopt_status: str
     max_error: float
     warm_data: dict
     errors: np.ndarray
+    energy: float  # int 1/2 sum F^2 dt [N^2 s]
+    fuel: float  # int sum |F| dt [N s] (LGR quadrature of |F|)
 
 
 class Planner:
@@ -205,6 +240,8 @@ class Planner:
         request = self._request(x0, tf, warm, t_offset)
         if isinstance(request, str):
             return _failure(cfg, request, t0=t0)
+        if cfg.cost == "fuel" and request.warm is None:
+            return self._fuel_by_continuation(request, t0)
         run = _Refinement(request, deadline=t0 + cfg.max_wall_time_s,
                           polishing=request.warm is not None or cfg.refine_ipopt_tol <= cfg.ipopt_tol)
         if request.warm is not None:
@@ -220,6 +257,37 @@ class Planner:
         if not self.config.free_tf:
             tf = (previous.tf if previous is not None and previous.ok else self.config.tf_s) - float(t_offset)
         return self.plan(x0, tf=tf, warm=previous, t_offset=float(t_offset))
+
+    def _fuel_by_continuation(self, request: _Request, t0: float) -> PlanResult:
+        """Cold minimum-fuel plan: the energy plan, then the fuel cost with the smoothing delta of |F| lowered
+        tenfold per stage (from 0.1 thrust_max) down to fuel_smoothing_N, each stage warm-started (primal and dual)
+        on the initial mesh; only the last stage refines the mesh."""
+        cfg = self.config
+        deltas = []
+        delta = 0.1 * cfg.thrust_max
+        while delta > cfg.fuel_smoothing_N * (1 + 1e-9):
+            deltas.append(delta)
+            delta /= 10.0
+        deltas.append(cfg.fuel_smoothing_N)
+        stage_cfgs = [cfg.replace(cost="energy", max_refinements=0)] + [
+            cfg.replace(fuel_smoothing_N=d, max_refinements=0, replan_tolerance_factor=1e9) for d in deltas[:-1]]
+        prev, history, iterations = None, [], 0
+        for stage in stage_cfgs:
+            res = Planner(stage, self.progress).plan(request.x0, request.tf_fixed, warm=prev)
+            history += res.mesh_history
+            iterations += res.iterations
+            if not res.ok:
+                return dataclasses.replace(res, reason=f"fuel continuation ({stage.cost}, delta "
+                                           f"{stage.fuel_smoothing_N:g} N): {res.reason}", config=cfg,
+                                           mesh_history=history, iterations=iterations,
+                                           solve_time_s=time.perf_counter() - t0)
+            prev = res
+        final = Planner(cfg.replace(replan_tolerance_factor=1.0), self.progress).plan(request.x0, request.tf_fixed,
+                                                                                    warm=prev)
+        history += final.mesh_history
+        iterations += final.iterations
+        return dataclasses.replace(final, mesh_history=history, iterations=iterations, config=cfg,
+                                   solve_time_s=time.perf_counter() - t0)
 
     # --- steps of a plan
     def _request(self, x0, tf, warm, t_offset) -> _Request | str:
@@ -277,8 +345,14 @@ class Planner:
                 or time.perf_counter() > run.deadline)
 
     def _next_mesh(self, run: _Refinement, mesh: Mesh, step: _MeshSolve) -> Mesh | None:
-        """The refined mesh, or None when refinement cannot continue (noted in the history)."""
+        """The refined mesh, or None when refinement cannot continue (noted in the history). A cold plan's first
+        step goes to the remembered mesh of the same problem, if any (reuse_mesh)."""
         cfg = self.config
+        if cfg.reuse_mesh and not run.replan and run.iteration == 0:
+            remembered = MESH_MEMORY.get(cfg.problem_key(run.request.tf_fixed))
+            if remembered is not None and remembered != mesh:
+                run.history[-1]["next_mesh"] = "remembered"
+                return remembered
         try:
             return refine_mesh(mesh, step.errors, cfg.mesh_tolerance, cfg.degree_min, cfg.degree_max,
                                cfg.max_intervals, cfg.refine_safety)
@@ -315,12 +389,12 @@ class Planner:
         the bounds (measured best)."""
         if run.warm_first_solve:
             return self.config.replan_ipopt_tol, 1e-4
-        return (None if run.polishing else self.config.refine_ipopt_tol), 1e-5
+        return (None if run.polishing else self.config.refine_ipopt_tol), self.config.refine_bound_push
 
     def _solve_mesh(self, run: _Refinement, mesh: Mesh, t0: float) -> _MeshSolve | PlanResult:
         """One NLP solve on `mesh` and its error estimate (a history entry); a failure PlanResult if IPOPT fails."""
         cfg = self.config
-        tr = SOLVER_CACHE.get(mesh, cfg.model, cfg.free_tf, cfg.solver_key(), cfg.tension_constrained)
+        tr = SOLVER_CACHE.get(mesh, cfg.model, cfg.free_tf, cfg.solver_key(), cfg.tension_constrained, cfg.cost_key)
         args, warm_duals = self._nlp_inputs(run, tr)
         tol, push = self._ipopt_settings(run)
         solver = tr.solver(warm=warm_duals, tol=tol, push=push)
@@ -331,11 +405,13 @@ class Planner:
         ipopt_status = str(stats.get("return_status", "unknown"))
         z = np.asarray(out["x"]).reshape(-1)
         X, U, tf_sol = tr.unpack(z, run.request.tf_fixed)
-        fuel, reg, _ = (float(v) for v in tr.cost_terms(z, args["p"]))
+        energy, reg, _, fuel, fuel_smooth = (float(v) for v in tr.cost_terms(z, args["p"]))
+        cost = energy if cfg.cost == "energy" else fuel_smooth  # the objective's physical term
         sol = CollocationSolution(mesh, tf_sol, X, U)
         entry = {"iteration": run.iteration, "intervals": mesh.n_intervals, "nodes": mesh.n_collocation + 1,
                  "degrees": list(mesh.degrees), "fractions": list(mesh.fractions), "ipopt_status": ipopt_status,
-                 "ipopt_iterations": int(stats.get("iter_count", 0)), "cost": fuel, "tf": tf_sol,
+                 "ipopt_iterations": int(stats.get("iter_count", 0)), "cost": cost, "energy_N2s": energy,
+                 "fuel_Ns": fuel, "tf": tf_sol,
                  "warm_start": warm_duals, "polish": run.polishing, "build_time_s": tr.build_time_s,
                  "solve_time_s": float(stats.get("t_wall_total", float("nan")))}
         if ipopt_status not in SUCCESS_STATUSES:
@@ -350,8 +426,8 @@ class Planner:
         self._record(run, entry)
         warm_data = {"mesh": mesh, "z": z, "lam_x": np.asarray(out["lam_x"]).reshape(-1),
                      "lam_g": np.asarray(out["lam_g"]).reshape(-1)}
-        return _MeshSolve(sol, fuel, reg, float(out["f"]) * cfg.cost_scale, ipopt_status, max_err, warm_data,
-                          errors)
+        return _MeshSolve(sol, cost, reg, float(out["f"]) * cfg.cost_scale, ipopt_status, max_err, warm_data,
+                          errors, energy, fuel)
 
     def _success(self, run: _Refinement, last: _MeshSolve, t0: float) -> PlanResult:
         """Check the accepted solution against its bounds and boundary conditions and pack the result."""
@@ -366,19 +442,24 @@ class Planner:
                             run.ipopt_iterations)
         reason = "" if converged else (f"mesh error {max_err:.3g} above tolerance {cfg.mesh_tolerance:.3g} after "
                                        f"{len(run.history) - 1} refinement(s) (limit or wall time reached)")
-        info = {"model": cfg.model, "status": "success", "cost": last.fuel, "objective": last.objective,
+        info = {"model": cfg.model, "status": "success", "cost": last.fuel_or_energy, "objective": last.objective,
                 "regularization": last.reg, "tf": sol.tf, "iterations": run.ipopt_iterations,
                 "solve_time_s": t_total, "mesh_intervals": sol.mesh.n_intervals,
                 "mesh_nodes": sol.mesh.n_collocation + 1, "error_estimate": max_err, "mesh_converged": converged,
                 "ipopt_status": ipopt_status, "free_tf": cfg.free_tf, "deploy_reg_weight": cfg.deploy_reg_weight}
+        if cfg.cost != "energy":  # (only then: the default plan's info stays as it was)
+            info.update({"cost_kind": cfg.cost, "fuel_smoothing_N": cfg.fuel_smoothing_N})
+        info.update({"energy_N2s": last.energy, "fuel_Ns": last.fuel})
         if cfg.tension_constrained:  # (only then: the default plan's info stays as it was)
             info.update({"min_tether_tension_N": cfg.min_tether_tension_N,
                          "tension_min_at_nodes_N": float(np.min(node_tensions(sol, cfg)))})
+        if converged and not run.replan:
+            MESH_MEMORY.put(cfg.problem_key(run.request.tf_fixed), sol.mesh)
         U_nodes = np.vstack([sol.U, np.clip(sol.final_control(), cfg.input_lower, cfg.input_upper)])
         traj = _trajectory(sol.node_times, sol.X, U_nodes, cfg, info)
-        return PlanResult("success", reason, ipopt_status, cfg.model, last.fuel, last.objective, last.reg, sol.tf,
-                          run.ipopt_iterations, t_total, sol.mesh, run.history, max_err, converged, traj, sol, cfg,
-                          last.warm_data, violation)
+        return PlanResult("success", reason, ipopt_status, cfg.model, last.fuel_or_energy, last.objective, last.reg,
+                          sol.tf, run.ipopt_iterations, t_total, sol.mesh, run.history, max_err, converged, traj, sol,
+                          cfg, last.warm_data, violation, cfg.cost, last.energy, last.fuel)
 
     def _verify(self, sol: CollocationSolution, x0, xf) -> float:
         """Largest scaled violation of the boundary conditions and bounds at the nodes."""

@@ -35,6 +35,7 @@ import numpy as np
 from tsr_plant import model as tsr_model
 from tsr_plant import scenario
 
+from . import models as planner_models
 from .errors import PlannerConfigError
 from .mesh import Mesh
 
@@ -44,6 +45,10 @@ N_X, N_U = 6, 4
 
 # Chapter scenario default final time [s]; the choice is documented in README.md ("Final time").
 DEFAULT_TF_S = 230.0
+
+# the planner's behaviour before the speed options (docs/planner.md "Speed"): PlannerConfig.reference()
+REFERENCE_SETTINGS = {"reuse_mesh": False, "refine_bound_push": 1e-5}
+COST_KINDS = ("energy", "fuel")
 
 
 # -------------------------------------------------------------------------------------------- config
@@ -77,7 +82,11 @@ def _state(name, value):
 class PlannerConfig:
     """All settings of the approach OCP. SI units; angles in rad. Validated on construction."""
 
-    model: str = "coupled"  # "coupled" | "chapter" | "rod"
+    model: str = "coupled"  # "coupled" | "chapter" | "rod" (or a name from models.register)
+    # objective: "energy" = int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt (the chapter's eq. 5.31, default);
+    # "fuel" = int (|F_Bx| + |F_Bz| + |F_M|) dt, |F| smoothed as sqrt(F^2 + delta^2) - delta, delta = fuel_smoothing_N
+    cost: str = "energy"
+    fuel_smoothing_N: float = 1e-4
     params: tsr_model.Params = tsr_model.Params()
     x0: tuple | None = None  # None: scenario.initial_state()
     xf: tuple | None = None  # None: scenario.final_state()
@@ -120,17 +129,25 @@ class PlannerConfig:
     max_wall_time_s: float = 20.0  # per IPOPT call, and no new refinement starts after it in total
     cost_scale: float = 1e-2  # objective divided by this (typical J) for IPOPT
     warm_start_duals: bool = True  # replans and refinement steps start IPOPT from transferred multipliers
+    # speed (docs/planner.md "Speed"); REFERENCE_SETTINGS restores the behaviour before these options
+    reuse_mesh: bool = True  # a cold plan goes from the initial mesh straight to the last accepted mesh of the same
+    # problem (planner.MESH_MEMORY), then refines as usual if needed
+    refine_bound_push: float = 1e-4  # IPOPT warm-start bound pushes of refinement steps (was 1e-5)
 
     def __post_init__(self):
-        if self.model not in tsr_model.VARIANTS:
-            raise PlannerConfigError(f"model={self.model!r}: choose one of {tsr_model.VARIANTS}")
+        if self.model not in planner_models.variants():
+            raise PlannerConfigError(f"model={self.model!r}: choose one of {planner_models.variants()}")
+        if self.cost not in COST_KINDS:
+            raise PlannerConfigError(f"cost={self.cost!r}: choose one of {COST_KINDS}")
         if not isinstance(self.params, tsr_model.Params):
             raise PlannerConfigError("params must be a tsr_plant.model.Params")
         object.__setattr__(self, "x0", _state("x0 (initial state)", self.x0))
         object.__setattr__(self, "xf", _state("xf (final state)", self.xf))
         for name in ("deploy_accel_min", "deploy_accel_max", "thrust_max", "phi_min", "phi_max",
                      "min_tether_length_m", "tf_s", "tf_min_s", "tf_max_s", "time_weight", "deploy_reg_weight",
-                     "deploy_reg_ref", "mesh_grading", "refine_safety", "refine_ipopt_tol", "replan_ipopt_tol", "replan_tolerance_factor", "replan_blend_s", "mesh_tolerance", "ipopt_tol", "max_wall_time_s", "cost_scale"):
+                     "deploy_reg_ref", "mesh_grading", "refine_safety", "refine_ipopt_tol", "replan_ipopt_tol",
+                     "replan_tolerance_factor", "replan_blend_s", "mesh_tolerance", "ipopt_tol", "max_wall_time_s",
+                     "cost_scale", "refine_bound_push", "fuel_smoothing_N"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         for name in ("mesh_intervals", "mesh_degree", "degree_min", "degree_max", "max_refinements",
                      "max_intervals", "max_iter"):
@@ -175,6 +192,27 @@ class PlannerConfig:
             raise PlannerConfigError("mesh_tolerance, ipopt_tol, max_wall_time_s and cost_scale must be > 0")
         if self.max_refinements < 0 or self.max_iter < 1:
             raise PlannerConfigError("max_refinements must be >= 0 and max_iter >= 1")
+        if not 0 < self.fuel_smoothing_N <= 0.1 * self.thrust_max:
+            raise PlannerConfigError(f"fuel_smoothing_N={self.fuel_smoothing_N} N must be in (0, 0.1 thrust_max]")
+        if self.tension_constrained and not planner_models.is_tsr(self.model):
+            raise PlannerConfigError(f"the tension constraint needs a tsr_plant model, not {self.model!r}")
+        if not 0 < self.refine_bound_push < 0.5:
+            raise PlannerConfigError(f"refine_bound_push={self.refine_bound_push} must be in (0, 0.5)")
+        for name in ("free_tf", "warm_start_duals", "reuse_mesh"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise PlannerConfigError(f"{name}={getattr(self, name)!r} must be true or false")
+            object.__setattr__(self, name, bool(getattr(self, name)))
+
+    @classmethod
+    def reference(cls, **changes) -> "PlannerConfig":
+        """The settings of the reference plans (before the speed options): every mesh refined step by step."""
+        return cls(**{**REFERENCE_SETTINGS, **changes})
+
+    def problem_key(self, tf: float) -> tuple:
+        """What determines the accepted mesh of a cold plan (everything but x0 and the speed options)."""
+        skip = {"x0", "reuse_mesh", "refine_bound_push", "max_wall_time_s"}  # (params: a frozen dataclass)
+        return tuple((f.name, getattr(self, f.name)) for f in dataclasses.fields(self) if f.name not in skip) + (
+            ("tf", round(float(tf), 9)),)
 
     def replace(self, **changes) -> "PlannerConfig":
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
@@ -215,6 +253,11 @@ class PlannerConfig:
         return (self.ipopt_tol, self.max_iter, self.max_wall_time_s)
 
     @property
+    def cost_key(self) -> tuple:
+        """The objective as built into the NLP: ("energy",) or ("fuel", delta)."""
+        return ("energy",) if self.cost == "energy" else ("fuel", self.fuel_smoothing_N)
+
+    @property
     def tension_constrained(self) -> bool:
         """The tension path constraint is on: a different NLP (more rows), so part of the solver cache key; its
         value is a runtime bound (lbg) like every other bound."""
@@ -251,6 +294,8 @@ def check_boundary_conditions(cfg: PlannerConfig, x0: np.ndarray, xf: np.ndarray
                     f"[{math.degrees(cfg.phi_min):.3f}, {math.degrees(cfg.phi_max):.3f}] deg")
         if x[0] < cfg.min_tether_length_m:
             return f"{name} tether length {x[0]:.4g} m is below min_tether_length_m={cfg.min_tether_length_m} m"
+    if not planner_models.is_tsr(cfg.model):
+        return None  # the tether kinematics below hold for the tsr_plant models only
     dist = xf[0] - x0[0]
     a_lo, a_hi = cfg.deploy_accel_min, cfg.deploy_accel_max
 

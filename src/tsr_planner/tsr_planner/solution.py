@@ -7,6 +7,7 @@ import numpy as np
 from tsr_plant import model as tsr_model
 
 from . import lgr
+from . import models as planner_models
 from .mesh import Mesh, interval_errors
 from .problem import N_U, N_X, PlannerConfig
 from .transcription import INPUT_SCALE
@@ -68,7 +69,7 @@ def _trajectory(t, X, U, cfg: PlannerConfig, info: dict, start_time: float = 0.0
     """tsr_msgs_py.views.Trajectory at times t, xdot from the model."""
     from tsr_msgs_py.views import Trajectory
 
-    f = tsr_model.dynamics(cfg.model)
+    f = planner_models.dynamics(cfg.model)
     xd = np.asarray(f(X.T, U.T, cfg.params.vector())).T
     return Trajectory(t, X, U, xd, info, start_time)
 

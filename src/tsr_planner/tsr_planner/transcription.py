@@ -30,6 +30,7 @@ import numpy as np
 from tsr_plant import model as tsr_model
 
 from . import lgr
+from . import models as planner_models
 
 N_X, N_U, N_W = 6, 4, 10
 STATE_SCALE = np.array([1e3, 10.0, 1.0, 1e-2, 1e-2, 1e-2])
@@ -39,16 +40,30 @@ TENSION_SCALE = 0.1  # N; tension rows are T / TENSION_SCALE (T ~ 0.01 ... 0.4 N
 N_PAR = 11  # model p (6), tf, time weight, eps, ref, 1/cost_scale
 
 
+def running_cost(u, eps, ref, cost: tuple = ("energy",)):
+    """Integrand q(u) of the objective, physical u. cost ("energy",): 1/2 (F_Bx^2 + F_Bz^2 + F_M^2), the chapter's;
+    ("fuel", delta): sum_i sqrt(F_i^2 + delta^2) - delta, |F_i| smoothed over delta [N] (see docs/planner.md).
+    Both + eps (l_ddot0 - ref)^2."""
+    if cost[0] == "energy":
+        q = 0.5 * ca.sumsqr(u[1:])
+    elif cost[0] == "fuel":
+        delta = float(cost[1])
+        q = ca.sum1(ca.sqrt(u[1:] ** 2 + delta**2) - delta)
+    else:
+        raise ValueError(f"unknown cost {cost!r}")
+    return q + eps * (u[0] - ref) ** 2
+
+
 @functools.lru_cache(maxsize=None)
-def node_functions(variant: str):
+def node_functions(variant: str, cost: tuple = ("energy",)):
     """Per-node SX functions of scaled (x~, u~): values and first/second derivatives, with their sparsity."""
-    f = tsr_model.dynamics(variant)
+    f = planner_models.dynamics(variant)
     xs, us, p = ca.SX.sym("xs", N_X), ca.SX.sym("us", N_U), ca.SX.sym("p", 6)
     lam, a, eps, ref = ca.SX.sym("lam", N_X), ca.SX.sym("a"), ca.SX.sym("eps"), ca.SX.sym("ref")
     w = ca.vertcat(xs, us)
     x, u = xs * ca.DM(STATE_SCALE), us * ca.DM(INPUT_SCALE)
     phi = f(x, u, p) / ca.DM(STATE_SCALE)
-    q = 0.5 * ca.sumsqr(u[1:]) + eps * (u[0] - ref) ** 2
+    q = running_cost(u, eps, ref, cost)
     jphi = ca.jacobian(phi, w)
     gq = ca.gradient(q, w)
     lag = a * q - ca.dot(lam, phi)
@@ -141,11 +156,12 @@ class _Symbols:
 class Transcription:
     """The LGR NLP of one mesh, model variant and tf mode; IPOPT solvers are created on first use and kept."""
 
-    def __init__(self, mesh, variant: str, free_tf: bool, solver_key: tuple, tension: bool = False):
+    def __init__(self, mesh, variant: str, free_tf: bool, solver_key: tuple, tension: bool = False,
+                 cost: tuple = ("energy",)):
         t0 = time.perf_counter()
         self.mesh, self.variant, self.free_tf, self.solver_key = mesh, variant, free_tf, solver_key
-        self.tension = bool(tension)
-        self.f = tsr_model.dynamics(variant)
+        self.tension, self.cost = bool(tension), tuple(cost)
+        self.f = planner_models.dynamics(variant)
         nc = mesh.n_collocation
         self.nc, self.n_nodes = nc, nc + 1
         self.n_vars = N_W * nc + N_X + (1 if free_tf else 0)
@@ -182,7 +198,7 @@ class Transcription:
         """Constraint vector g (scaled defects, then tension rows), the same from the Jacobian's node functions
         (g_jac, shares their evaluation), and the node-wise values the derivatives reuse."""
         nc = self.nc
-        dyn, first, cost, _, _, _ = node_functions(self.variant)
+        dyn, first, cost, _, _, _ = node_functions(self.variant, self.cost)
         phi_only = dyn.map(nc)(s.XS, s.US, s.par[:6])  # for g
         phi, jphi = first.map(nc)(s.XS, s.US, s.par[:6])  # for the Jacobian
         q, gq = cost.map(nc)(s.US, s.par[8], s.par[9])
@@ -204,7 +220,7 @@ class Transcription:
     def _constraint_jacobian(self, s: _Symbols, col: _Collocation, node: dict) -> ca.MX:
         """Sparse constraint Jacobian: triplets (row, col) with a constant (D part) or a node-function value."""
         nc, nd, itf = self.nc, self.n_defects, self.n_vars - 1
-        _, _, _, _, jsp, _ = node_functions(self.variant)
+        _, _, _, _, jsp, _ = node_functions(self.variant, self.cost)
         jr, jc = np.array(jsp.get_triplet()[0]), np.array(jsp.get_triplet()[1])
         nj = jr.size
         x_index = np.concatenate([N_W * np.arange(nc), [N_W * nc]])  # first variable of each state node
@@ -251,7 +267,7 @@ class Transcription:
     def _lagrangian_hessian(self, s: _Symbols, col: _Collocation) -> ca.MX:
         """Lagrangian Hessian (upper triangle): node blocks, plus the tf column when tf is free."""
         nc, nd, itf, n = self.nc, self.n_defects, self.n_vars - 1, self.n_vars
-        _, _, _, second, _, hsp = node_functions(self.variant)
+        _, _, _, second, _, hsp = node_functions(self.variant, self.cost)
         hr, hc = np.array(hsp.get_triplet()[0]), np.array(hsp.get_triplet()[1])
         nh = hr.size
         lam_nodes = ca.reshape(s.lam_g[:nd], N_X, nc)
@@ -286,9 +302,14 @@ class Transcription:
         self.fn_jac_g = ca.Function("nlp_jac_g", [z, par], [g_jac, jac], ["x", "p"], ["g", "jac"])
         self.fn_hess_l = ca.Function("nlp_hess_l", [z, par, s.lam_f, s.lam_g], [hess],
                                      ["x", "p", "lam_f", "lam_g"], ["hess"])
-        fuel = ca.mtimes(0.5 * ca.sum1((s.US[1:, :] * ca.DM(INPUT_SCALE[1:])) ** 2), s.cw.T)
+        thrust = s.US[1:, :] * ca.DM(INPUT_SCALE[1:])
+        energy = ca.mtimes(0.5 * ca.sum1(thrust**2), s.cw.T)
         reg = ca.mtimes((s.US[0, :] * INPUT_SCALE[0] - par[9]) ** 2, s.cw.T)
-        self.cost_terms = ca.Function("cost_terms", [z, par], [fuel, reg, s.tf])
+        # int sum |F_i| dt by the LGR quadrature: of |F| (fuel) and of the fuel cost's smoothed integrand
+        delta = float(self.cost[1]) if self.cost[0] == "fuel" else 0.0
+        fuel = ca.mtimes(ca.sum1(ca.fabs(thrust)), s.cw.T)
+        fuel_smooth = ca.mtimes(ca.sum1(ca.sqrt(thrust**2 + delta**2) - delta), s.cw.T)
+        self.cost_terms = ca.Function("cost_terms", [z, par], [energy, reg, s.tf, fuel, fuel_smooth])
         if self.tension:
             self.fn_tension = ca.Function("node_tensions", [z, par], [node["t_only"].T * TENSION_SCALE])
 
