@@ -14,6 +14,7 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(55 + os.getpid() % 45))
 os.environ.setdefault("ROS_LOG_DIR", os.path.join(tempfile.gettempdir(), "tsr_bench_bag_log"))
 
 import numpy as np  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
 
 from tsr_msgs_py import bag, views  # noqa: E402
 from tsr_msgs_py import topics as T  # noqa: E402
@@ -22,13 +23,13 @@ JS = "sensor_msgs/msg/JointState"
 
 
 def state_bytes(k):
-    return bag.serialize(views.State(0.1 * k, np.linspace(0, 1, 6) + k).to_msg())
+    return serialize_message(views.State(0.1 * k, np.linspace(0, 1, 6) + k).to_msg())
 
 
 def trajectory_bytes(n=100):
     t = np.linspace(0, 280, n)
     x = np.column_stack([t, np.ones(n), 0.01 * t, 0.01 * np.ones(n), 0 * t, 0 * t])
-    return bag.serialize(views.Trajectory(t, x, np.zeros((n, 4)), np.zeros((n, 6))).to_msg())
+    return serialize_message(views.Trajectory(t, x, np.zeros((n, 4)), np.zeros((n, 6))).to_msg())
 
 
 def writer_throughput(data, n, compression, tmp):

@@ -26,6 +26,7 @@ import tsr_msgs_py  # noqa: E402
 from tsr_msgs_py import bag, views  # noqa: E402
 from tsr_msgs_py import topics as T  # noqa: E402
 from tsr_msgs_py.recorder_node import BagRecorder  # noqa: E402
+from cdr_helpers import serialize  # noqa: E402
 from conftest import spin_until  # noqa: E402
 
 SRC_DIR = str(Path(tsr_msgs_py.__file__).resolve().parent.parent)
@@ -118,9 +119,9 @@ def test_writer_layout_read_by_rosbags_and_mcap_ros2(tmp_path):
     with bag.BagWriter(path) as w:
         w.add_topic(T.STATE, JS, T.STATE_QOS)
         w.add_topic(T.TRAJECTORY, "trajectory_msgs/msg/JointTrajectory", T.TRAJECTORY_QOS)
-        w.write(T.TRAJECTORY, None, bag.serialize(traj.to_msg()), 5_000, 4_000)
+        w.write(T.TRAJECTORY, None, serialize(traj.to_msg()), 5_000, 4_000)
         for k, s in enumerate(states):
-            w.write(T.STATE, JS, bag.serialize(s.to_msg()), 10_000 + k * 1000, 9_000 + k * 1000)
+            w.write(T.STATE, JS, serialize(s.to_msg()), 10_000 + k * 1000, 9_000 + k * 1000)
     with open(path, "rb") as fh:
         r = make_reader(fh)
         assert r.get_header().profile == "ros2"
@@ -162,7 +163,7 @@ def test_writer_layout_read_by_rosbags_and_mcap_ros2(tmp_path):
 def test_info_and_recover_of_unfinished_truncated_file(tmp_path):
     path = tmp_path / "killed.mcap"
     w = bag.BagWriter(path, chunk_size=1500)
-    datas = [bag.serialize(views.State(0.01 * k, np.full(6, float(k))).to_msg()) for k in range(200)]
+    datas = [serialize(views.State(0.01 * k, np.full(6, float(k))).to_msg()) for k in range(200)]
     for k, d in enumerate(datas):
         w.write(T.STATE, JS, d, 1_000_000 + k)
     # what a killed writer leaves (completed chunks only), plus half a record of garbage
@@ -192,7 +193,7 @@ def test_reader_rejects_missing_and_non_mcap_files(tmp_path):
     with pytest.raises(bag.BagError, match="not an MCAP file"):
         bag.info(junk)
     with bag.BagWriter(tmp_path / "a.mcap") as w:
-        w.write("/x", JS, bag.serialize(views.State(0, np.zeros(6)).to_msg()), 1)
+        w.write("/x", JS, serialize(views.State(0, np.zeros(6)).to_msg()), 1)
         with pytest.raises(bag.BagError, match="recorded as sensor_msgs"):
             w.write("/x", "std_msgs/msg/String", b"\x00\x01\x00\x00", 2)
 
@@ -337,12 +338,12 @@ def _bag_to_play(path):
         w.add_topic(T.TRAJECTORY, "trajectory_msgs/msg/JointTrajectory", T.TRAJECTORY_QOS)
         w.add_topic(T.STATE, JS, T.STATE_QOS)
         w.add_topic(T.COMMAND, JS, T.COMMAND_QOS)
-        w.write(T.TRAJECTORY, None, bag.serialize(traj.to_msg()), 1_000_000_000)
+        w.write(T.TRAJECTORY, None, serialize(traj.to_msg()), 1_000_000_000)
         t = 1_000_000_000
         for s, c in zip(states, commands):
             t += 10_000_000
-            w.write(T.STATE, None, bag.serialize(s.to_msg()), t)
-            w.write(T.COMMAND, None, bag.serialize(c.to_msg()), t + 1000)
+            w.write(T.STATE, None, serialize(s.to_msg()), t)
+            w.write(T.COMMAND, None, serialize(c.to_msg()), t + 1000)
     return [(m.topic, m.data) for m in bag.read_messages(path)]
 
 

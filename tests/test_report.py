@@ -17,6 +17,7 @@ import pytest  # noqa: E402
 import tsr_msgs_py  # noqa: E402
 from tsr_msgs_py import bag, report, views  # noqa: E402
 from tsr_msgs_py import topics as T  # noqa: E402
+from cdr_helpers import serialize  # noqa: E402
 
 SRC_DIR = str(Path(tsr_msgs_py.__file__).resolve().parent.parent)
 JS = "sensor_msgs/msg/JointState"
@@ -47,13 +48,13 @@ def write_fake_bag(path, input_topic=T.COMMAND):
     traj = plan()
     with bag.BagWriter(path) as w:
         w.add_topic(T.TRAJECTORY, "trajectory_msgs/msg/JointTrajectory", T.TRAJECTORY_QOS)
-        w.write(T.TRAJECTORY, None, bag.serialize(traj.to_msg()), int(1e9))
+        w.write(T.TRAJECTORY, None, serialize(traj.to_msg()), int(1e9))
         for k in range(N):
             t = T0 + k * DT
             x = traj.sample(t - T0)[0] + OFFSET
             ns = int(round(t * 1e9)) + int(2e9)
-            w.write(T.STATE, JS, bag.serialize(views.State(t, x).to_msg()), ns)
-            w.write(input_topic, JS, bag.serialize(views.Command(t, inputs(k)).to_msg()), ns + 1000)
+            w.write(T.STATE, JS, serialize(views.State(t, x).to_msg()), ns)
+            w.write(input_topic, JS, serialize(views.Command(t, inputs(k)).to_msg()), ns + 1000)
     return traj
 
 
