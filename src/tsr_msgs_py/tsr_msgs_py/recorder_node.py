@@ -6,6 +6,11 @@ In-process use (the SIL runner):
 
 Standalone: `python -m tsr_msgs_py.recorder_node --out run.mcap [--topics T ...] [--all]`;
 SIGINT / SIGTERM finalize the file.
+
+Loss is never silent: per topic the recorder counts received messages, gaps in the publishers' sequence
+numbers and, on the grid topics (topics.GRID_TOPICS), gaps / duplicates / backward steps in the stamps
+(recorder_stats). At close it writes them as the MCAP metadata record "tsr_recorder" and logs a warning
+per topic with a problem; `tsr-bag record` also prints them on exit.
 """
 from __future__ import annotations
 
@@ -22,12 +27,15 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from . import topics as T
 from .bag import DEFAULT_CHUNK_SIZE, BagWriter, message_class, normalize_type
+from .recorder_stats import METADATA_NAME, RecorderStats
 
 ALL = "all"
 # Hidden from 'all' mode: ROS housekeeping, not run data.
 EXCLUDED_IN_ALL = ("/rosout", "/parameter_events")
 # The recorder must never drop: keep-all history (a keep-last 1000 reader lost ~25% of a
-# 5,000-message cross-process burst in bench/bench_bag.py; keep-all lost none).
+# 5,000-message cross-process burst in bench/bench_bag.py; keep-all lost none). Fast DDS caps any reader's
+# queue at 5000 samples (default max_samples); beyond that only the publisher's history (topics.LOCKSTEP_DEPTH)
+# keeps what a stalled recorder has not taken yet, and what is lost after all is counted (recorder_stats).
 RECORD_DEPTH = 1000
 
 
@@ -72,8 +80,11 @@ class BagRecorder(Node):
             wanted = [topics] if isinstance(topics, str) else list(topics)
         self._wanted = wanted
         self._subs: dict[str, object] = {}
+        self._publisher_count: dict[str, object] = {}
         self._use_sim = bool(self.get_parameter("use_sim_time").value)
         self._closed = False
+        self.stats = RecorderStats(T.GRID_TOPICS)
+        self.problems: list[str] = []  # set at close: one line per topic with lost / duplicate / backward messages
         for topic in wanted:
             if topic in T.TOPIC_TYPES:
                 type_name, qos = T.TOPIC_TYPES[topic]
@@ -90,10 +101,13 @@ class BagRecorder(Node):
         cls = message_class(type_name)
         self.writer.add_topic(topic, type_name, qos=offered_list if offered_list else offered_qos)
 
-        def callback(data, info, _topic=topic, _type=type_name):
-            self._on_message(_topic, _type, data, info)
+        stats = self.stats.topic(topic)
 
-        self._subs[topic] = self.create_subscription(cls, topic, callback, _recording_qos(offered_qos), raw=True)
+        def callback(data, info, _topic=topic, _type=type_name, _stats=stats):
+            self._on_message(_topic, _type, data, info, _stats)
+
+        sub = self._subs[topic] = self.create_subscription(cls, topic, callback, _recording_qos(offered_qos), raw=True)
+        self._publisher_count[topic] = sub.get_publisher_count
         self.get_logger().debug(f"recording {topic} [{type_name}]")
 
     def _discover(self) -> None:
@@ -120,7 +134,7 @@ class BagRecorder(Node):
                 self.get_logger().warning(f"cannot record {topic} [{types[0]}]: {exc}")
                 self._subs[topic] = None
 
-    def _on_message(self, topic: str, type_name: str, data: bytes, info) -> None:
+    def _on_message(self, topic: str, type_name: str, data: bytes, info, stats=None) -> None:
         if self._closed:
             return
         recv = int(info.get("received_timestamp") or 0) if isinstance(info, dict) else 0
@@ -129,13 +143,20 @@ class BagRecorder(Node):
         elif recv <= 0:
             recv = time.time_ns()
         sent = int(info.get("source_timestamp") or recv) if isinstance(info, dict) else recv
-        seq = info.get("publication_sequence_number") or 0 if isinstance(info, dict) else 0
+        seq = (info.get("publication_sequence_number") or 0) if isinstance(info, dict) else 0
         self.writer.write(topic, type_name, data, recv, sent, seq)
+        if stats is not None:  # the publisher count is asked only when a number does not continue a stream
+            stats.add(data, seq, self._publisher_count.get(topic))
 
     # -- queries / shutdown ---------------------------------------------------------------------
     def counts(self) -> dict[str, int]:
         """Messages written per topic so far."""
         return self.writer.counts()
+
+    def loss_summary(self) -> dict[str, dict]:
+        """Per topic: received, lost (estimate), sequence_lost, and on grid topics stamp_lost / duplicates /
+        backwards / period_ns (see recorder_stats)."""
+        return self.stats.summary()
 
     def ready(self) -> bool:
         """Every recorded topic that has publishers in the graph is matched by our subscription."""
@@ -155,7 +176,14 @@ class BagRecorder(Node):
         self._closed = True
         if self._timer is not None:
             self._timer.cancel()
+        self.problems = self.stats.problems()
+        self.writer.set_metadata(METADATA_NAME, self.stats.metadata(self.writer.counts()))
         self.writer.close()
+        for line in self.problems:
+            try:
+                self.get_logger().warning(f"{self.path}: {line}")
+            except Exception:  # logging already shut down: the caller still has self.problems
+                print(f"[{self.get_name()}] WARNING {self.path}: {line}", file=sys.stderr, flush=True)
 
     def destroy_node(self):
         self.close()
@@ -227,6 +255,10 @@ def run(args) -> int:
               flush=True)
         for topic, n in sorted(counts.items()):
             print(f"  {topic}: {n}", flush=True)
+        lost = sum(s["lost"] for s in rec.loss_summary().values())
+        print(f"lost (estimated from sequence numbers and stamps): {lost}", flush=True)
+        for line in rec.problems:
+            print(f"tsr-bag record: WARNING {line}", file=sys.stderr, flush=True)
         executor.remove_node(rec)
         return 0
     finally:

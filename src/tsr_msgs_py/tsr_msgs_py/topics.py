@@ -16,20 +16,29 @@ PLAN_SERVICE = "/tsr/planner/plan"  # std_srvs/Trigger: plan from the scenario's
 REPLAN_SERVICE = "/tsr/planner/replan"  # std_srvs/Trigger: replan from the latest state, warm-started
 PLANT_START_SERVICE = "/tsr/plant/start"  # std_srvs/Trigger: start stepping (when autostart is false)
 
-# Lockstep streams: reliable, keep a few, volatile.
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+# Lockstep streams and /clock: reliable, volatile, a deep keep-last history on the publisher.
+# A reliable writer drops a sample a slow reader has not acknowledged once `depth` newer ones are written, so the
+# depth is how far any reader (the recorder above all) may fall behind without loss: with the old depth 10 a
+# standalone recorder stopped for 1 s lost ~1,500 states. 5000 is Fast DDS's default max_samples, which also
+# caps every reader's queue (keep-all or keep-last >= 5000 alike), so a deeper writer would not help a reader.
+# Not KEEP_ALL: on this Fast DDS a keep-all writer with 5000 unacknowledged samples blocks each publish for
+# 100 ms (max_blocking_time) and then raises RCLError ("cannot publish data"): a stopped recorder would stall
+# and then crash the plant. Lockstep peers never fall more than one message behind, so the depth costs them
+# nothing (samples are allocated as needed). Loss beyond it is still detected: see recorder_stats.
+LOCKSTEP_DEPTH = 5000
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 COMMAND_QOS = STATE_QOS
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 # Latched: late joiners get the last message.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TRAJECTORY_QOS = LATCHED_QOS
 STATUS_QOS = LATCHED_QOS
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
-VIS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+VIS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
 
 # Topic -> (message type string, QoS) for recording and inspection.
@@ -45,3 +54,7 @@ TOPIC_TYPES = {
     CLOCK: ("rosgraph_msgs/msg/Clock", CLOCK_QOS),
     DIAGNOSTICS: ("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_QOS),
 }
+
+# Topics stamped on the control grid t_k = k * period (one message per step): the recorder counts gaps,
+# duplicates and backward steps in their stamps (recorder_stats.grid_gaps).
+GRID_TOPICS = (STATE, COMMAND, APPLIED_COMMAND, CLOCK)
