@@ -26,9 +26,11 @@ from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, T
 from tsr_plant import model, scenario
 
 from .control_law import CONSTANT_GAINS, MODES, SCHEDULED_GAINS, SCHEDULES, Gains, TrackingController
+from .tracking import MAX_TETHER_LENGTH_M, Tracker  # noqa: F401  (the per-state decision, shared with core_loop)
 
 _S, _C = SCHEDULED_GAINS, CONSTANT_GAINS
-MAX_TETHER_LENGTH_M = 1e6  # a state beyond this is not a TSR state: safe command
+_MODE_TEXT = {"tracking": "tracking the trajectory",
+              "holding_final": "trajectory ended: holding the final planned state"}
 PARAMS = [
     ParamSpec("mode", "coordinated", "coordinated (decoupled attitude) or traditional (separate loops)",
               choices=MODES),
@@ -72,6 +74,7 @@ class ControllerNode(Node):
         super().__init__(name, **kwargs)
         self._values = declare_parameters(self, PARAMS)
         self.law = controller_from_values(self._values)
+        self.tracker = self._make_tracker(None)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
@@ -101,14 +104,20 @@ class ControllerNode(Node):
         except (ValueError, model.ModelError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self._values, self.law = proposed, law
+        self.tracker = self._make_tracker(self.trajectory)
         return SetParametersResult(successful=True)
 
+    def _make_tracker(self, trajectory) -> Tracker:
+        return Tracker(self.law, self._values["control_period_s"], self._values["safe_deploy_accel"], trajectory)
+
     def safe_command(self) -> np.ndarray:
-        return np.array([self._values["safe_deploy_accel"], 0.0, 0.0, 0.0])
+        return self.tracker.safe_command()
 
     def _on_trajectory(self, msg) -> None:
         try:
-            self.trajectory = Trajectory.from_msg(msg)
+            trajectory = Trajectory.from_msg(msg)
+            self.tracker.set_trajectory(trajectory)
+            self.trajectory = trajectory
         except ValidationError as exc:
             self.last_problem = f"trajectory rejected: {exc}"
             self.get_logger().error(self.last_problem)
@@ -130,8 +139,9 @@ class ControllerNode(Node):
         self._last_state_wall = time.monotonic()
         try:
             state = State.from_msg(msg)
-            if not 0.0 < state.x[0] < MAX_TETHER_LENGTH_M:
-                raise ValidationError(f"state: tether length {state.x[0]} m outside (0, {MAX_TETHER_LENGTH_M:g}) m")
+            problem = self.tracker.check_state(state.x)
+            if problem:
+                raise ValidationError(problem)
             self._track(state)
         except (ValidationError, ArithmeticError) as exc:
             self._invalid(stamp_to_seconds(msg.header.stamp), f"invalid state: {exc}")
@@ -147,27 +157,18 @@ class ControllerNode(Node):
 
     def _track(self, state: State) -> None:
         self.last_state_t = state.t
-        traj = self.trajectory
-        if traj is None:
+        decision = self.tracker.decide(state.t, state.x)
+        if decision.mode == "waiting":
             self._set_mode("waiting", DIAG_WARN, "no trajectory yet: safe command")
-            self._publish(state.t, self.safe_command())
+            self._publish(state.t, decision.u)
             return
-        tau = state.t - traj.start_time
-        if tau > traj.t[-1]:
-            self._set_mode("holding_final", DIAG_OK, "trajectory ended: holding the final planned state")
-            x_ref, u_ref = traj.x[-1], np.array([0.0, 0.0, 0.0, 0.0])
-        else:
-            self._set_mode("tracking", DIAG_OK, "tracking the trajectory")
-            x_ref, _ = traj.sample(tau)
-            # u* at the middle of the hold period: second-order accurate zero-order hold
-            _, u_ref = traj.sample(min(tau + 0.5 * self._values["control_period_s"], traj.t[-1]))
-        out = self.law.command(state.x, x_ref, u_ref)
-        if not np.all(np.isfinite(out.u)):
-            raise ArithmeticError(f"non-finite command {out.u.tolist()} for state {state.x.tolist()}")
-        self.saturated += out.saturated
-        self.last_error = out.error
-        self._publish(state.t, out.u)
-        self._diagnose(DIAG_OK if not out.saturated.any() else DIAG_WARN, self.mode)
+        if decision.mode == "invalid_state":
+            raise ArithmeticError(decision.problem.removeprefix("invalid state: "))
+        self._set_mode(decision.mode, DIAG_OK, _MODE_TEXT[decision.mode])
+        self.saturated += decision.saturated
+        self.last_error = decision.error
+        self._publish(state.t, decision.u)
+        self._diagnose(DIAG_OK if not decision.saturated.any() else DIAG_WARN, self.mode)
 
     def _publish(self, t: float, u: np.ndarray) -> None:
         self.commands += 1

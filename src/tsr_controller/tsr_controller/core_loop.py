@@ -1,0 +1,315 @@
+"""The fast core loop: plant, sensor, actuators, controller and planner cores stepped in lockstep by plain
+Python, no ROS. The same objects the nodes wrap, configured from the same parameter tables:
+
+  plant       tsr_plant.plant_node.config_from_values(plant-node parameter values) -> Plant
+  sensor      tsr_plant.sensors.Sensor from sensor_noise_std, sensor_bias, sensor_latency_periods, sensor_seed
+  actuators   tsr_plant.actuators (command drop, scale, misalignment, faults)
+  controller  tsr_controller.controller_node.controller_from_values(...) -> tracking.Tracker (the node's own
+              per-state decision)
+  planner     tsr_planner.planner_node.config_from_values(...) -> Planner.plan(nominal x0) -> the trajectory the
+              node publishes, passed through its wire form (Trajectory.from_msg(to_msg())) so times carry the
+              same nanosecond rounding as in the ROS graph.
+
+Lockstep order (what plant_node + controller_node do over /tsr/state and /tsr/command):
+  y_0 = sensor(x_0) published at t_0 = 0; then per period k: the controller answers y_k stamped t_k; the plant
+  accepts it (or, dropped, holds the last one), applies the actuator model, saturates, integrates to t_k+1 and
+  publishes y_k+1 = sensor(x_k+1); it stops after the step that reaches end_time_s (the trajectory's t_f).
+With the same configuration and seeds the true-state stream is bit-identical to the ROS lockstep SIL
+(tests/test_core_loop.py). Planning is done once per distinct nominal configuration and cached: the
+planner never sees the dispersions (it plans from the scenario's nominal initial state, as on orbit).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tsr_plant import actuators as act_mod
+from tsr_plant import model
+from tsr_plant.sensors import Sensor, SensorConfig
+
+from .tracking import Tracker, stamp_time
+
+SENSOR_PARAM_DEFAULTS = {"sensor_noise_std": [0.0] * 6, "sensor_bias": [0.0] * 6, "sensor_latency_periods": 0,
+                         "sensor_seed": 0}
+
+
+# --------------------------------------------------------------------------------------------- configuration
+@dataclasses.dataclass(frozen=True)
+class PlanSpec:
+    """What the planner is told (the nominal configuration): planner-node parameter values."""
+
+    model: str = "coupled"
+    tf_s: float | None = None  # None: the planner's default (fixed 230 s)
+    min_tension_N: float | None = None
+    trajectory_dt_s: float = 1.0  # the planner node's resampling of the published trajectory
+
+    def node_values(self) -> dict:
+        values = {"model": self.model}
+        if self.min_tension_N is not None:
+            values["min_tether_tension_N"] = float(self.min_tension_N)
+        if self.tf_s is not None:
+            values.update(free_tf=False, tf_s=float(self.tf_s))
+        values["trajectory_dt_s"] = float(self.trajectory_dt_s)
+        return values
+
+    def key(self) -> str:
+        return hashlib.sha256(json.dumps(dataclasses.asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopConfig:
+    """One closed-loop run: plant-node and controller-node parameter overrides (names as the nodes declare
+    them, plus the sensor / actuator / initial-rate names of tsr_plant.actuators and the sensor contract)."""
+
+    plant: dict = dataclasses.field(default_factory=dict)
+    controller: dict = dataclasses.field(default_factory=dict)
+    end_time_s: float | None = None  # None: the trajectory's t_f (as tsr-sil)
+
+
+def plant_defaults() -> dict:
+    from tsr_plant import plant_node
+    values = {p.name: p.default for p in plant_node.PARAMS}
+    for spec in act_mod.PARAMS + act_mod.INITIAL_RATE_PARAMS:
+        values.setdefault(spec.name, spec.default)
+    for k, v in SENSOR_PARAM_DEFAULTS.items():
+        values.setdefault(k, v)
+    return values
+
+
+def known_plant_parameters() -> set[str]:
+    return set(plant_defaults())
+
+
+def controller_defaults() -> dict:
+    from .controller_node import PARAMS
+    return {p.name: p.default for p in PARAMS}
+
+
+def build_plant(values: dict, end_time_s: float):
+    """(Plant, Sensor, Actuators) from plant-node parameter values (unknown names are an error)."""
+    from tsr_plant import plant_node
+    from tsr_plant.plant_core import Plant
+
+    v = plant_defaults()
+    unknown = sorted(set(values) - set(v))
+    if unknown:
+        raise model.ModelError(f"unknown plant parameter(s) {unknown}")
+    v.update(values)
+    v["end_time_s"] = float(end_time_s)
+    cfg = plant_node.config_from_values(v)
+    rates = (float(v["initial_theta_rate_radps"]), float(v["initial_phi_rate_radps"]))
+    if rates != (0.0, 0.0):
+        x0 = list(cfg.initial_state)
+        x0[3] += rates[0]
+        x0[5] += rates[1]
+        cfg = dataclasses.replace(cfg, initial_state=tuple(x0))
+    sensor = Sensor(SensorConfig(noise_std=tuple(v["sensor_noise_std"]), bias=tuple(v["sensor_bias"]),
+                                 latency_periods=int(v["sensor_latency_periods"]), seed=int(v["sensor_seed"])))
+    return Plant(cfg), sensor, act_mod.Actuators(act_mod.config_from_values(v))
+
+
+def build_tracker(values: dict, trajectory) -> Tracker:
+    from .controller_node import controller_from_values
+    v = controller_defaults()
+    v.update({k: val for k, val in values.items() if k != "use_sim_time"})
+    unknown = sorted(set(v) - set(controller_defaults()))
+    if unknown:
+        raise ValueError(f"unknown controller parameter(s) {unknown}")
+    return Tracker(controller_from_values(v), v["control_period_s"], v["safe_deploy_accel"], trajectory)
+
+
+# --------------------------------------------------------------------------------------------- planning
+_PLAN_CACHE: dict[str, object] = {}
+
+
+def wire_trajectory(traj):
+    """The trajectory as a subscriber receives it (nanosecond-rounded times, rates from the message)."""
+    from tsr_msgs_py.views import Trajectory
+    return Trajectory.from_msg(traj.to_msg(), info=traj.info)
+
+
+def plan(spec: PlanSpec = PlanSpec(), cache_dir: Path | None = None):
+    """The nominal trajectory (wire form) for a PlanSpec: planned once per spec, cached in memory and, with
+    cache_dir, as cache_dir/plan-<key>.npz (Trajectory.save, what `tsr-sil --plan` flies)."""
+    from tsr_msgs_py.views import Trajectory
+
+    key = spec.key()
+    if key in _PLAN_CACHE:
+        return _PLAN_CACHE[key]
+    path = Path(cache_dir) / f"plan-{key}.npz" if cache_dir is not None else None
+    if path is not None and path.exists():
+        traj = wire_trajectory(Trajectory.load(path))
+    else:
+        traj = plan_uncached(spec)
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp")
+            traj.save(tmp)
+            tmp.replace(path)
+    _PLAN_CACHE[key] = traj
+    return traj
+
+
+def plan_uncached(spec: PlanSpec):
+    """Plan as the planner node's plan service does, from the scenario's nominal initial state."""
+    from tsr_planner import planner_node
+    from tsr_planner.ocp import Planner
+    from tsr_plant import scenario
+    from tsr_msgs_py.views import Trajectory
+
+    values = {name: default for name, default, _ in planner_node.PARAMETERS}
+    values.update(spec.node_values())
+    cfg = planner_node.config_from_values(values)
+    result = Planner(cfg).plan(scenario.initial_state(deviation=False))
+    if not result.ok:
+        raise RuntimeError(f"planning failed: {result.reason}")
+    dt = float(values["trajectory_dt_s"])
+    traj = result.dense(dt, start_time=0.0) if dt > 0 else result.trajectory
+    info = {k: v for k, v in result.summary().items() if isinstance(v, (str, int, float, bool)) or v is None}
+    info["plan_key"] = spec.key()
+    return wire_trajectory(Trajectory(traj.t, traj.x, traj.u, traj.xdot, info, 0.0))
+
+
+# --------------------------------------------------------------------------------------------- the loop
+@dataclasses.dataclass
+class LoopResult:
+    status: str  # ok | diverged | failed
+    reason: str
+    t: np.ndarray  # (N+1,) state times [s]
+    x: np.ndarray  # (N+1, 6) true states
+    y: np.ndarray  # (N+1, 6) what the controller received (sensor output)
+    applied: np.ndarray  # (N, 4) effective input over each period (after actuators and plant saturation)
+    commanded: np.ndarray  # (N, 4) command the plant held over each period (after drops)
+    x_ref: np.ndarray  # (N+1, 6) x*(t_k) (nan where the controller had no reference)
+    modes: dict
+    plant_stats: dict
+    wall_s: float
+
+
+def fly(cfg: LoopConfig, trajectory, record_y: bool = True) -> LoopResult:
+    """One closed-loop run on `trajectory` (wire form). Never raises for a run that goes wrong inside the
+    loop: divergence of the integrator or an invalid state ends the run with status 'diverged'."""
+    w0 = time.perf_counter()
+    end = float(trajectory.t[-1]) if cfg.end_time_s is None else float(cfg.end_time_s)
+    plant, sensor, actuators = build_plant(cfg.plant, end)
+    tracker = build_tracker(cfg.controller, trajectory)
+    period_ns = plant.config.period_ns
+    ts, xs, ys, applied, commanded, refs = [], [], [], [], [], []
+    modes = {"tracking": 0, "holding_final": 0, "waiting": 0, "invalid_state": 0}
+    u_hold = (0.0, 0.0, 0.0, 0.0)  # the plant holds zero until a command arrives
+    status, reason = "ok", ""
+    decide, measure, accept, apply_act, advance = (tracker.decide_fast, sensor.measure, actuators.accept,
+                                                    actuators.apply, plant.advance)
+    nan6 = (math.nan,) * 6
+    while True:
+        x_true = plant.x
+        y = measure(x_true)
+        t = stamp_time(plant.k * period_ns)
+        ts.append(t)
+        xs.append(x_true)
+        yt = (float(y[0]), float(y[1]), float(y[2]), float(y[3]), float(y[4]), float(y[5]))
+        if record_y:
+            ys.append(yt)
+        u, mode, _sat, x_ref = decide(t, yt)
+        modes[mode] += 1
+        refs.append(x_ref if x_ref is not None else nan6)
+        if plant.finished:
+            break
+        if mode == "invalid_state":
+            status, reason = "diverged", f"controller: invalid state at t={t:.3f} s: {list(yt)}"
+            break
+        if accept():
+            u_hold = u
+        commanded.append(u_hold)
+        try:
+            a, _mask = advance(apply_act(t, u_hold))
+        except FloatingPointError as exc:
+            status, reason = "diverged", str(exc)
+            break
+        applied.append(a)
+    stats = plant_statistics(plant)
+    stats["dropped_commands"] = actuators.dropped
+    return LoopResult(status, reason, np.array(ts), np.array(xs), np.array(ys) if record_y else np.empty((0, 6)),
+                      np.array(applied).reshape(-1, 4), np.array(commanded).reshape(-1, 4), np.array(refs), modes,
+                      stats, time.perf_counter() - w0)
+
+
+def plant_statistics(plant) -> dict:
+    """Tension and slack where the plant reports them (Plant.tether_state() when it exists)."""
+    out = {"saturated_steps": plant.saturated_steps.tolist(), "steps": int(plant.k)}
+    if hasattr(plant, "tether_state"):
+        try:
+            ts = plant.tether_state()
+        except Exception:  # noqa: BLE001  (a plant variant without tether state)
+            ts = None
+        if isinstance(ts, dict):
+            out["tether_state"] = {k: (float(v) if isinstance(v, (int, float, np.floating)) else v)
+                                   for k, v in ts.items()}
+    if hasattr(plant, "min_tension"):
+        out["min_tension_N"] = float(plant.min_tension)
+    if hasattr(plant, "slack_steps"):
+        out["slack_percent"] = 100.0 * float(plant.slack_steps) / max(1, int(plant.k))
+    return out
+
+
+def summarize(res: LoopResult, trajectory, d: float = model.Params.d) -> dict:
+    """The run metrics (tsr_msgs_py.metrics definitions) on the true states and the applied inputs."""
+    from tsr_msgs_py import metrics
+
+    n = res.applied.shape[0]
+    t, x = res.t[: n + 1], res.x[: n + 1]
+    out = {"status": res.status, "reason": res.reason, "steps": n, "wall_s": res.wall_s}
+    if n == 0:
+        return out
+    c, b = metrics.points_c_b(x, d)
+    cap = np.asarray(metrics.CAPTURE_POINT_XZ_M)
+    out["final_error_C_m"] = float(np.linalg.norm(c[-1] - cap))
+    out["final_error_B_m"] = float(np.linalg.norm(b[-1] - cap))
+    out["fuel"] = metrics.fuel(t, res.applied)
+    out["saturation_percent"] = metrics.saturation_percent(res.applied)
+    e = x - res.x_ref[: n + 1]
+    for i, name in ((0, "l"), (2, "theta"), (4, "phi")):
+        out[f"max_error_{name}"] = float(np.nanmax(np.abs(e[:, i])))
+        out[f"rms_error_{name}"] = float(np.sqrt(np.nanmean(e[:, i] ** 2)))
+    c_ref = metrics.points_c_b(res.x_ref[: n + 1], d)[0]
+    out["max_position_error_C_m"] = float(np.nanmax(np.linalg.norm(c - c_ref, axis=1)))
+    out["min_tension_N"] = res.plant_stats.get("min_tension_N", math.nan)
+    out["slack_percent"] = res.plant_stats.get("slack_percent", math.nan)
+    ts = res.plant_stats.get("tether_state")
+    if ts:
+        out["tether_state"] = ts
+    out["dropped_commands"] = res.plant_stats.get("dropped_commands", 0)
+    out["modes"] = dict(res.modes)
+    return out
+
+
+# --------------------------------------------------------------------------------------------- tsr-sil mirror
+def config_from_sil_args(args) -> tuple[LoopConfig, PlanSpec]:
+    """The LoopConfig and PlanSpec that `tsr-sil` with these parsed arguments flies (in-process)."""
+    from . import sil
+
+    plant = sil.plant_values(args, 1e6)
+    for k in ("end_time_s", "autostart", "lockstep_timeout_s"):
+        plant.pop(k, None)
+    for item in getattr(args, "plant_param", None) or []:
+        name, _, value = item.partition("=")
+        plant[name] = json.loads(value) if value[:1] in "[{" else _scalar(value)
+    ctrl = sil.controller_overrides(args.controller, args.schedule, args.rate)
+    ctrl.pop("use_sim_time", None)
+    spec = PlanSpec(model=args.model, tf_s=args.tf, min_tension_N=args.min_tension)
+    return LoopConfig(plant=plant, controller=ctrl), spec
+
+
+def _scalar(text: str):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return {"true": True, "false": False}.get(text.lower(), text)

@@ -1,0 +1,211 @@
+"""The controller's per-state decision, pure (no ROS): one definition for `controller_node` and `core_loop`.
+
+Given the state x received for simulated time t and the trajectory (or None), `Tracker.decide` returns the
+command and the mode:
+  waiting        no trajectory yet                       -> safe command
+  invalid_state  x non-finite or l outside (0, 1e6) m,   -> safe command
+                 or the law gave a non-finite command
+  tracking       tau = t - start_time <= t_f: x* = x*(tau), u* = u*(tau + period / 2) (capped at t_f)
+  holding_final  tau > t_f: x* = the final planned state, u* = 0
+then u = clip(u* - R_d K_PD (x - x*)) (tsr_controller.control_law). Because both the ROS node and the
+plain-Python core loop call this, they compute bit-identical commands for identical inputs by construction.
+
+Speed: the reference sampling and the law are evaluated with Python scalars (a 6-vector through numpy costs
+~1 us per operation); every expression keeps the operation order of `Trajectory.sample` and
+`TrackingController.command`, so the result is bit-identical to them (tests/test_core_loop.py checks it
+on random states against the numpy definitions).
+"""
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import math
+
+import numpy as np
+
+from .control_law import TrackingController
+
+MAX_TETHER_LENGTH_M = 1e6  # a state beyond this is not a TSR state: safe command
+ZERO_U = (0.0, 0.0, 0.0, 0.0)
+
+
+@dataclasses.dataclass
+class Decision:
+    """What the controller does for one state."""
+
+    u: np.ndarray  # command (4,)
+    mode: str  # waiting | tracking | holding_final | invalid_state
+    saturated: np.ndarray | None = None  # bool (4,), None for a safe command
+    error: np.ndarray | None = None  # x - x* (6,), None for a safe command
+    x_ref: tuple | None = None  # x* used (6,)
+    problem: str = ""  # why a safe command (invalid_state)
+
+
+class FastReference:
+    """`Trajectory.sample` on Python lists: same arithmetic, same order, bit-identical results."""
+
+    def __init__(self, trajectory):
+        self.trajectory = trajectory
+        self.t = [float(v) for v in trajectory.t]
+        self.x = [tuple(float(v) for v in row) for row in trajectory.x]
+        self.u = [tuple(float(v) for v in row) for row in trajectory.u]
+        self.xd = None if trajectory.xdot is None else [tuple(float(v) for v in row) for row in trajectory.xdot]
+        self.start_time = float(trajectory.start_time)
+        self.t_end = self.t[-1]
+
+    def _locate(self, t: float):
+        tt = self.t
+        k = bisect.bisect_right(tt, t) - 1
+        h = tt[k + 1] - tt[k]
+        return k, h, (t - tt[k]) / h
+
+    def state(self, t: float) -> tuple:
+        """x*(t) at trajectory time t (held at the ends)."""
+        tt = self.t
+        if t <= tt[0]:
+            return self.x[0]
+        if t >= tt[-1]:
+            return self.x[-1]
+        k, h, s = self._locate(t)
+        xa, xb = self.x[k], self.x[k + 1]
+        if self.xd is None:
+            a = 1 - s
+            return tuple(a * xa[i] + s * xb[i] for i in range(6))
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        ha, hb = h10 * h, h11 * h
+        da, db = self.xd[k], self.xd[k + 1]
+        return tuple(h00 * xa[i] + ha * da[i] + h01 * xb[i] + hb * db[i] for i in range(6))
+
+    def input(self, t: float) -> tuple:
+        """u*(t), linear between samples (held at the ends)."""
+        tt = self.t
+        if t <= tt[0]:
+            return self.u[0]
+        if t >= tt[-1]:
+            return self.u[-1]
+        k, _h, s = self._locate(t)
+        ua, ub = self.u[k], self.u[k + 1]
+        a = 1 - s
+        return tuple(a * ua[i] + s * ub[i] for i in range(4))
+
+
+class FastLaw:
+    """`TrackingController.command` with Python scalars (bit-identical; see the module doc)."""
+
+    def __init__(self, law: TrackingController):
+        self.law = law
+        g, p = law.gains, law.params
+        self.k_pl, self.k_dl, self.k_pth, self.k_dth = g.k_pl, g.k_dl, g.k_pth, g.k_dth
+        self.k_pph, self.k_dph = g.k_pph, g.k_dph
+        self.scheduled = law.schedule != "constant"
+        self.coordinated = law.mode == "coordinated"
+        self.m_B, self.mu, self.d, self.d_M = p.m_B, p.mu, p.d, p.d_M
+        self.lower = tuple(float(v) for v in law.lower)
+        self.upper = tuple(float(v) for v in law.upper)
+
+    def command(self, x, x_ref, u_ref):
+        """(u, u_unsaturated, saturated, error) as tuples."""
+        e = tuple(x[i] - x_ref[i] for i in range(6))
+        l = x[0]
+        if self.scheduled:
+            inertia = (self.m_B + self.mu * l / 3) * l
+            k_pth, k_dth = self.k_pth * inertia, self.k_dth * inertia
+        else:
+            k_pth, k_dth = self.k_pth, self.k_dth
+        v_l = self.k_pl * e[0] + self.k_dl * e[1]
+        v_th = k_pth * e[2] + k_dth * e[3]
+        v_ph = self.k_pph * e[4] + self.k_dph * e[5]
+        s, c = math.sin(x[4] - x[2]), math.cos(x[4] - x[2])
+        du0, du1, du2, du3 = -v_l, -(s * v_th), -(-c * v_th), -v_ph
+        if self.coordinated:
+            f_theta, a_l = -v_th, -v_l
+            m_star = self.m_B + self.mu * l / 3
+            du3 += (c * f_theta * self.d * (self.m_B / m_star - 1) - self.m_B * self.d * s * a_l) / self.d_M
+        raw = (u_ref[0] + du0, u_ref[1] + du1, u_ref[2] + du2, u_ref[3] + du3)
+        lo, hi = self.lower, self.upper
+        u = tuple(_clip(raw[i], lo[i], hi[i]) for i in range(4))
+        sat = tuple(u[i] != raw[i] for i in range(4))
+        return u, raw, sat, e
+
+
+def _clip(v: float, lo: float, hi: float) -> float:
+    # np.clip: NaN propagates; otherwise min(max(v, lo), hi)
+    if v != v:
+        return v
+    return hi if v > hi else (lo if v < lo else v)
+
+
+class Tracker:
+    """The controller's decision for one state (see the module doc). Pure: no ROS, no clock, no I/O."""
+
+    def __init__(self, law: TrackingController, control_period_s: float, safe_deploy_accel: float = 0.0,
+                 trajectory=None):
+        self.law = law
+        self._fast = FastLaw(law)
+        self.control_period_s = float(control_period_s)
+        self.safe_deploy_accel = float(safe_deploy_accel)
+        self.trajectory = None
+        self._ref: FastReference | None = None
+        if trajectory is not None:
+            self.set_trajectory(trajectory)
+
+    def set_trajectory(self, trajectory) -> None:
+        self.trajectory = trajectory
+        self._ref = FastReference(trajectory)
+
+    def safe_command(self) -> np.ndarray:
+        return np.array([self.safe_deploy_accel, 0.0, 0.0, 0.0])
+
+    def reference(self, t: float):
+        """(mode, x*, u*) for state time t; requires a trajectory."""
+        ref = self._ref
+        tau = t - ref.start_time
+        if tau > ref.t_end:
+            return "holding_final", ref.x[-1], ZERO_U
+        # u* at the middle of the hold period: second-order accurate zero-order hold
+        return "tracking", ref.state(tau), ref.input(min(tau + 0.5 * self.control_period_s, ref.t_end))
+
+    @staticmethod
+    def check_state(x) -> str:
+        """Why x is not a TSR state ('' if it is)."""
+        if len(x) != 6:
+            return f"state: expected 6 values, got {len(x)}"
+        bad = [i for i in range(6) if not math.isfinite(x[i])]
+        if bad:
+            return f"state: non-finite value(s) at index {bad}"
+        if not 0.0 < x[0] < MAX_TETHER_LENGTH_M:
+            return f"state: tether length {x[0]} m outside (0, {MAX_TETHER_LENGTH_M:g}) m"
+        return ""
+
+    def decide(self, t: float, x) -> Decision:
+        problem = self.check_state(x)
+        if problem:
+            return Decision(self.safe_command(), "invalid_state", problem=f"invalid state: {problem}")
+        if self._ref is None:
+            return Decision(self.safe_command(), "waiting")
+        xs = tuple(float(v) for v in x)
+        mode, x_ref, u_ref = self.reference(t)
+        u, _raw, sat, e = self._fast.command(xs, x_ref, u_ref)
+        if not all(math.isfinite(v) for v in u):
+            return Decision(self.safe_command(), "invalid_state",
+                            problem=f"invalid state: non-finite command {list(u)} for state {list(xs)}")
+        return Decision(np.array(u), mode, np.array(sat), np.array(e), x_ref)
+
+    def decide_fast(self, t: float, x: tuple):
+        """The hot path of the core loop: (u tuple, mode, saturated tuple, x* tuple), no arrays.
+
+        Same decision as `decide` (which the node uses); x must be a tuple of 6 floats."""
+        if self._ref is None or self.check_state(x):
+            return (self.safe_deploy_accel, 0.0, 0.0, 0.0), ("waiting" if not self.check_state(x)
+                                                              else "invalid_state"), None, None
+        mode, x_ref, u_ref = self.reference(t)
+        u, _raw, sat, _e = self._fast.command(x, x_ref, u_ref)
+        if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2]) and math.isfinite(u[3])):
+            return (self.safe_deploy_accel, 0.0, 0.0, 0.0), "invalid_state", None, None
+        return u, mode, sat, x_ref
+
+
+def stamp_time(t_ns: int) -> float:
+    """The float a state stamped t_ns has at the receiver: views.stamp_to_seconds(seconds_to_stamp(...))."""
+    return (t_ns // 1_000_000_000) + (t_ns % 1_000_000_000) * 1e-9

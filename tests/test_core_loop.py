@@ -1,0 +1,174 @@
+"""The fast core loop (no ROS) against the ROS lockstep SIL, and its pure building blocks."""
+import math
+
+import numpy as np
+import pytest
+
+from reference_trajectory import simulated_reference
+from tsr_controller import core_loop, sil
+from tsr_controller.control_law import CONSTANT_GAINS, SCHEDULED_GAINS, TrackingController
+from tsr_controller.tracking import FastLaw, FastReference, Tracker, stamp_time
+from tsr_plant import actuators
+
+
+# ------------------------------------------------------------------ the scalar hot path is the numpy definition
+@pytest.mark.parametrize("schedule,mode", [("scheduled", "coordinated"), ("scheduled", "traditional"),
+                                           ("constant", "coordinated"), ("constant", "traditional")])
+def test_fast_law_is_bit_identical_to_the_numpy_law(schedule, mode):
+    law = TrackingController(SCHEDULED_GAINS if schedule == "scheduled" else CONSTANT_GAINS, schedule, mode)
+    fast = FastLaw(law)
+    rng = np.random.default_rng(1)
+    for _ in range(500):
+        x_ref = np.array([rng.uniform(1, 1500), rng.normal(0, 5), rng.normal(0, 0.5), rng.normal(0, 0.01),
+                          rng.normal(0, 0.02), rng.normal(0, 0.01)])
+        x = x_ref + rng.normal(0, 1, 6) * np.array([1.0, 0.5, 0.05, 0.01, 0.02, 0.02])
+        u_ref = rng.uniform(-0.15, 0.15, 4)
+        ref = law.command(x, x_ref, u_ref)
+        u, raw, sat, e = fast.command(tuple(x), tuple(x_ref), tuple(u_ref))
+        assert np.array_equal(np.array(u), ref.u) and np.array_equal(np.array(raw), ref.u_unsaturated)
+        assert np.array_equal(np.array(sat), ref.saturated) and np.array_equal(np.array(e), ref.error)
+
+
+def test_fast_reference_is_bit_identical_to_trajectory_sample():
+    traj = simulated_reference(20.0)
+    fast = FastReference(traj)
+    rng = np.random.default_rng(2)
+    for t in [-1.0, 0.0, 20.0, 25.0, *rng.uniform(0, 20, 500), *np.arange(0, 20, 0.05)]:
+        x, u = traj.sample(float(t))
+        assert np.array_equal(np.array(fast.state(float(t))), x) and np.array_equal(np.array(fast.input(float(t))), u)
+    no_rates = type(traj)(traj.t, traj.x, traj.u, None)
+    fast = FastReference(no_rates)
+    for t in rng.uniform(0, 20, 100):
+        assert np.array_equal(np.array(fast.state(float(t))), no_rates.sample(float(t))[0])
+
+
+def test_tracker_modes_and_safe_commands():
+    traj = simulated_reference(10.0)
+    law = TrackingController()
+    tr = Tracker(law, 0.1, safe_deploy_accel=-0.01)
+    d = tr.decide(0.0, traj.x[0])
+    assert d.mode == "waiting" and d.u.tolist() == [-0.01, 0, 0, 0]
+    tr.set_trajectory(traj)
+    d = tr.decide(1.0, traj.x[10])
+    assert d.mode == "tracking"
+    assert np.array_equal(d.u, law.command(traj.x[10], traj.sample(1.0)[0], traj.sample(1.05)[1]).u)
+    d = tr.decide(10.5, traj.x[-1])
+    assert d.mode == "holding_final"
+    assert np.array_equal(d.u, law.command(traj.x[-1], traj.x[-1], np.zeros(4)).u)
+    bad = traj.x[0].copy()
+    bad[0] = -1.0
+    d = tr.decide(1.0, bad)
+    assert d.mode == "invalid_state" and "tether length" in d.problem and d.u.tolist() == [-0.01, 0, 0, 0]
+    bad[0] = math.nan
+    assert tr.decide(1.0, bad).mode == "invalid_state"
+    assert tr.decide_fast(1.0, tuple(bad))[1] == "invalid_state"
+
+
+def test_stamp_time_is_the_receivers_float():
+    from tsr_msgs_py.views import seconds_to_stamp, stamp_to_seconds
+    for k in (0, 1, 7, 123, 2299, 2300, 100000):
+        t_ns = k * 100_000_000
+        assert stamp_time(t_ns) == stamp_to_seconds(seconds_to_stamp(t_ns * 1e-9))
+
+
+# ------------------------------------------------------------------ actuators
+def test_ideal_actuators_pass_the_input_through_unchanged():
+    a = actuators.Actuators()
+    u = (-0.1, 0.123456789, -0.2, 1e-17)
+    assert a.ideal and a.apply(5.0, u) is u and all(a.accept() for _ in range(100))
+
+
+def test_actuator_errors_and_faults():
+    cfg = actuators.ActuatorConfig(thrust_scale=(0.5, 1.0, 2.0), deploy_accel_scale=1.1, deploy_accel_bias_mps2=0.01,
+                                   fault_thruster="F_Bz", fault_mode="stuck", fault_value=0.05, fault_start_s=10.0,
+                                   fault_end_s=20.0)
+    a = actuators.Actuators(cfg)
+    assert a.apply(0.0, (-0.1, 0.1, 0.1, 0.1)) == pytest.approx((-0.1 * 1.1 + 0.01, 0.05, 0.1, 0.2))
+    assert a.apply(10.0, (-0.1, 0.1, 0.1, 0.1))[2] == 0.05 and a.apply(20.0, (0, 0, 0.1, 0))[2] == 0.1
+    dead = actuators.Actuators(actuators.ActuatorConfig(fault_thruster="F_Bx", fault_mode="scale", fault_value=0.0))
+    assert dead.apply(3.0, (0.0, 0.2, 0.1, 0.0))[1] == 0.0
+    tilt = actuators.Actuators(actuators.ActuatorConfig(misalignment_rad=(0.1, 0.0)))
+    fx, fz = tilt.apply(0.0, (0.0, 0.2, 0.0, 0.0))[1:3]
+    assert fx == pytest.approx(0.2 * math.cos(0.1)) and fz == pytest.approx(0.2 * math.sin(0.1))
+
+
+def test_command_drops_are_seeded_and_at_the_requested_rate():
+    def draws(seed):
+        a = actuators.Actuators(actuators.ActuatorConfig(command_drop_probability=0.2, seed=seed))
+        return [a.accept() for _ in range(5000)]
+    assert draws(3) == draws(3) and draws(3) != draws(4)
+    assert 0.18 < 1 - np.mean(draws(3)) < 0.22
+
+
+@pytest.mark.parametrize("values,match", [
+    ({"actuator_thrust_scale": [1.0, -0.1, 1.0]}, "actuator_thrust_scale"),
+    ({"actuator_misalignment_rad": [0.1]}, "2 values"),
+    ({"fault_mode": "stuck"}, "fault_thruster"),
+    ({"fault_thruster": "F_Q", "fault_mode": "scale"}, "fault_thruster"),
+    ({"command_drop_probability": 1.5}, "command_drop_probability"),
+    ({"fault_start_s": 5.0, "fault_end_s": 1.0}, "fault window"),
+])
+def test_bad_actuator_values_are_refused_with_the_reason(values, match):
+    with pytest.raises(ValueError, match=match):
+        actuators.config_from_values(values)
+
+
+def test_actuator_parameter_table_is_declarable():
+    names = [p.name for p in actuators.PARAMS]
+    assert len(names) == len(set(names))
+    cfg = actuators.config_from_values({p.name: p.default for p in actuators.PARAMS})
+    assert cfg.ideal
+
+
+# ------------------------------------------------------------------ the core loop equals the ROS lockstep SIL
+@pytest.fixture(scope="module")
+def saved_plan(tmp_path_factory):
+    """The nominal chapter plan (planned once), saved as `tsr-sil --plan` reads it."""
+    path = tmp_path_factory.mktemp("plan") / "chapter.npz"
+    traj = core_loop.plan(core_loop.PlanSpec())
+    traj.save(path)
+    return path, traj
+
+
+@pytest.fixture(scope="module")
+def ros_run(saved_plan, tmp_path_factory):
+    """One in-process ROS lockstep SIL run from the chapter's deviations on the saved plan, recorded."""
+    from tsr_msgs_py import topics
+    from tsr_msgs_py.bag import BagReader, decode
+    from tsr_msgs_py.views import Command, State
+
+    path, _ = saved_plan
+    bag = tmp_path_factory.mktemp("bag") / "sil.mcap"
+    argv = ["--scenario", "chapter", "--deviation", "--json", "--plan", str(path), "--bag", str(bag),
+            "--bag-topics", topics.STATE, topics.APPLIED_COMMAND]
+    args = sil.build_parser().parse_args(argv)
+    summary = sil.run(args)
+    states, applied = [], []
+    for m in BagReader(bag).messages([topics.STATE, topics.APPLIED_COMMAND]):
+        msg = decode(m)
+        if m.topic == topics.STATE:
+            s = State.from_msg(msg)
+            states.append((s.t, *s.x))
+        else:
+            c = Command.from_msg(msg)
+            applied.append((c.t, *c.u))
+    return args, summary, np.array(sorted(states)), np.array(sorted(applied))
+
+
+def test_core_loop_gives_the_ros_sil_state_stream_bit_for_bit(ros_run, saved_plan):
+    args, summary, states, applied = ros_run
+    _, traj = saved_plan
+    from tsr_msgs_py.views import Trajectory
+    cfg, spec = core_loop.config_from_sil_args(args)
+    res = core_loop.fly(cfg, core_loop.wire_trajectory(Trajectory.load(saved_plan[0])))
+    assert res.status == "ok" and summary["lockstep_timeouts"] == 0
+    assert states.shape == (res.t.size, 7) and applied.shape == (res.applied.shape[0], 5)
+    assert np.array_equal(states[:, 0], res.t)
+    assert np.array_equal(states[:, 1:], res.x), f"max |diff| {np.max(np.abs(states[:, 1:] - res.x))}"
+    assert np.array_equal(applied[:, 1:], res.applied)
+    out = core_loop.summarize(res, traj)
+    assert out["final_error_C_m"] == summary["final_error_C_m"] and out["fuel"] == summary["fuel"]
+    assert out["saturation_percent"] == summary["saturation_percent"]
+    assert out["max_error_theta"] == summary["max_error_theta"]
+    assert out["min_tension_N"] == summary["min_tether_tension_N"]
+    assert out["slack_percent"] == summary["slack_percent"]
