@@ -12,7 +12,8 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
-        ("lib/" + PACKAGE, ["scripts/controller_node", "scripts/tsr_sil", "scripts/tsr_reproduce"]),
+        ("lib/" + PACKAGE, ["scripts/controller_node", "scripts/tsr_sil", "scripts/tsr_reproduce",
+                                   "scripts/tsr_campaign"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -24,7 +25,8 @@ setup(
         "console_scripts": [
             "controller_node = tsr_controller.controller_node:main",
             "tsr-sil = tsr_controller.sil:main",
-            "tsr-reproduce = tsr_controller.reproduce:main"
+            "tsr-reproduce = tsr_controller.reproduce:main",
+            "tsr-campaign = tsr_controller.campaign:main"
         ],
     },
 )

@@ -53,12 +53,6 @@ class FastReference:
         self.start_time = float(trajectory.start_time)
         self.t_end = self.t[-1]
 
-    def _locate(self, t: float):
-        tt = self.t
-        k = bisect.bisect_right(tt, t) - 1
-        h = tt[k + 1] - tt[k]
-        return k, h, (t - tt[k]) / h
-
     def state(self, t: float) -> tuple:
         """x*(t) at trajectory time t (held at the ends)."""
         tt = self.t
@@ -66,16 +60,26 @@ class FastReference:
             return self.x[0]
         if t >= tt[-1]:
             return self.x[-1]
-        k, h, s = self._locate(t)
+        k = bisect.bisect_right(tt, t) - 1
+        t0 = tt[k]
+        h = tt[k + 1] - t0
+        s = (t - t0) / h
         xa, xb = self.x[k], self.x[k + 1]
         if self.xd is None:
             a = 1 - s
-            return tuple(a * xa[i] + s * xb[i] for i in range(6))
-        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+            return (a * xa[0] + s * xb[0], a * xa[1] + s * xb[1], a * xa[2] + s * xb[2],
+                    a * xa[3] + s * xb[3], a * xa[4] + s * xb[4], a * xa[5] + s * xb[5])
+        s2, s3 = s**2, s**3
+        h00, h10 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s
+        h01, h11 = -2 * s3 + 3 * s2, s3 - s2
         ha, hb = h10 * h, h11 * h
         da, db = self.xd[k], self.xd[k + 1]
-        return tuple(h00 * xa[i] + ha * da[i] + h01 * xb[i] + hb * db[i] for i in range(6))
+        return (h00 * xa[0] + ha * da[0] + h01 * xb[0] + hb * db[0],
+                h00 * xa[1] + ha * da[1] + h01 * xb[1] + hb * db[1],
+                h00 * xa[2] + ha * da[2] + h01 * xb[2] + hb * db[2],
+                h00 * xa[3] + ha * da[3] + h01 * xb[3] + hb * db[3],
+                h00 * xa[4] + ha * da[4] + h01 * xb[4] + hb * db[4],
+                h00 * xa[5] + ha * da[5] + h01 * xb[5] + hb * db[5])
 
     def input(self, t: float) -> tuple:
         """u*(t), linear between samples (held at the ends)."""
@@ -84,10 +88,12 @@ class FastReference:
             return self.u[0]
         if t >= tt[-1]:
             return self.u[-1]
-        k, _h, s = self._locate(t)
+        k = bisect.bisect_right(tt, t) - 1
+        t0 = tt[k]
+        s = (t - t0) / (tt[k + 1] - t0)
         ua, ub = self.u[k], self.u[k + 1]
         a = 1 - s
-        return tuple(a * ua[i] + s * ub[i] for i in range(4))
+        return (a * ua[0] + s * ub[0], a * ua[1] + s * ub[1], a * ua[2] + s * ub[2], a * ua[3] + s * ub[3])
 
 
 class FastLaw:
@@ -106,34 +112,32 @@ class FastLaw:
 
     def command(self, x, x_ref, u_ref):
         """(u, u_unsaturated, saturated, error) as tuples."""
-        e = tuple(x[i] - x_ref[i] for i in range(6))
+        e0, e1, e2, e3, e4, e5 = (x[0] - x_ref[0], x[1] - x_ref[1], x[2] - x_ref[2], x[3] - x_ref[3],
+                                  x[4] - x_ref[4], x[5] - x_ref[5])
         l = x[0]
         if self.scheduled:
             inertia = (self.m_B + self.mu * l / 3) * l
             k_pth, k_dth = self.k_pth * inertia, self.k_dth * inertia
         else:
             k_pth, k_dth = self.k_pth, self.k_dth
-        v_l = self.k_pl * e[0] + self.k_dl * e[1]
-        v_th = k_pth * e[2] + k_dth * e[3]
-        v_ph = self.k_pph * e[4] + self.k_dph * e[5]
+        v_l = self.k_pl * e0 + self.k_dl * e1
+        v_th = k_pth * e2 + k_dth * e3
+        v_ph = self.k_pph * e4 + self.k_dph * e5
         s, c = math.sin(x[4] - x[2]), math.cos(x[4] - x[2])
-        du0, du1, du2, du3 = -v_l, -(s * v_th), -(-c * v_th), -v_ph
+        du3 = -v_ph
         if self.coordinated:
             f_theta, a_l = -v_th, -v_l
             m_star = self.m_B + self.mu * l / 3
             du3 += (c * f_theta * self.d * (self.m_B / m_star - 1) - self.m_B * self.d * s * a_l) / self.d_M
-        raw = (u_ref[0] + du0, u_ref[1] + du1, u_ref[2] + du2, u_ref[3] + du3)
+        r0, r1, r2, r3 = u_ref[0] + -v_l, u_ref[1] + -(s * v_th), u_ref[2] + -(-c * v_th), u_ref[3] + du3
         lo, hi = self.lower, self.upper
-        u = tuple(_clip(raw[i], lo[i], hi[i]) for i in range(4))
-        sat = tuple(u[i] != raw[i] for i in range(4))
-        return u, raw, sat, e
-
-
-def _clip(v: float, lo: float, hi: float) -> float:
-    # np.clip: NaN propagates; otherwise min(max(v, lo), hi)
-    if v != v:
-        return v
-    return hi if v > hi else (lo if v < lo else v)
+        # np.clip: NaN propagates (comparisons with NaN are false); otherwise min(max(v, lo), hi)
+        u0 = hi[0] if r0 > hi[0] else (lo[0] if r0 < lo[0] else r0)
+        u1 = hi[1] if r1 > hi[1] else (lo[1] if r1 < lo[1] else r1)
+        u2 = hi[2] if r2 > hi[2] else (lo[2] if r2 < lo[2] else r2)
+        u3 = hi[3] if r3 > hi[3] else (lo[3] if r3 < lo[3] else r3)
+        return ((u0, u1, u2, u3), (r0, r1, r2, r3), (u0 != r0, u1 != r1, u2 != r2, u3 != r3),
+                (e0, e1, e2, e3, e4, e5))
 
 
 class Tracker:
@@ -196,9 +200,12 @@ class Tracker:
         """The hot path of the core loop: (u tuple, mode, saturated tuple, x* tuple), no arrays.
 
         Same decision as `decide` (which the node uses); x must be a tuple of 6 floats."""
-        if self._ref is None or self.check_state(x):
-            return (self.safe_deploy_accel, 0.0, 0.0, 0.0), ("waiting" if not self.check_state(x)
-                                                              else "invalid_state"), None, None
+        l = x[0]
+        # fast validity test: finite (x - x == 0 is false for inf and nan) and 0 < l < max
+        if (self._ref is None or not 0.0 < l < MAX_TETHER_LENGTH_M
+                or (x[1] - x[1]) + (x[2] - x[2]) + (x[3] - x[3]) + (x[4] - x[4]) + (x[5] - x[5]) != 0.0):
+            mode = "invalid_state" if self.check_state(x) else "waiting"
+            return (self.safe_deploy_accel, 0.0, 0.0, 0.0), mode, None, None
         mode, x_ref, u_ref = self.reference(t)
         u, _raw, sat, _e = self._fast.command(x, x_ref, u_ref)
         if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2]) and math.isfinite(u[3])):
