@@ -36,7 +36,7 @@ def test_replayed_states_give_the_recorded_commands(ros_context):
     replayed = {}
     probe.create_subscription(JointState, topics.COMMAND,
                               lambda m: replayed.__setitem__(round(Command.from_msg(m).t, 6), Command.from_msg(m).u),
-                              1000)
+                              topics.COMMAND_QOS)  # as deep as the publisher: a probe behind under load loses nothing
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(ctrl)
     ex.add_node(probe)

@@ -66,6 +66,21 @@ def wait_for_line(proc, text: str, timeout_s: float = 120.0) -> list[str]:
     raise AssertionError(f"no {text!r} in output: {''.join(lines)[-2000:]}")
 
 
+def wait_until_published(domain: int, topic: str, timeout_s: float = 120.0) -> None:
+    import rclpy
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    try:
+        node = rclpy.create_node("probe", context=ctx)
+        deadline = time.monotonic() + timeout_s
+        while node.count_publishers(topic) < 1:
+            assert time.monotonic() < deadline, f"nothing published {topic} on domain {domain}"
+            time.sleep(0.05)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
 def start_sil(env, *argv):
     return subprocess.Popen([TSR_SIL, *argv], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
 
@@ -180,7 +195,7 @@ def test_a_leftover_graph_on_the_domain_is_refused_with_the_reason(env, saved_pl
     leftover = subprocess.Popen([sil.executable("tsr_plant", "plant_node"), "--ros-args", "-p", "autostart:=false"],
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        time.sleep(2.0)  # let it come up; the runner's own check waits a bounded time for discovery
+        wait_until_published(int(env["ROS_DOMAIN_ID"]), topics.STATE)  # the leftover is up and discoverable
         res = subprocess.run([TSR_SIL, "--plan", str(saved_plan)], env=env, capture_output=True, text=True,
                              timeout=120)
     finally:

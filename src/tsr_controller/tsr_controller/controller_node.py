@@ -95,6 +95,8 @@ class ControllerNode(Node):
         self.saturated = np.zeros(4, dtype=int)
         self.last_error = np.zeros(6)
         self.last_problem = ""
+        self.ignored_states = 0  # stamped at or before the last answered state: not answered, reported
+        self.trajectories_received = 0
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         proposed = dict(self._values)
@@ -123,8 +125,10 @@ class ControllerNode(Node):
             self.get_logger().error(self.last_problem)
             self._diagnose(DIAG_ERROR, self.last_problem, force=True)
             return
+        self.trajectories_received += 1
         self.get_logger().info(f"trajectory received: {len(msg.points)} points, {self.trajectory.duration:.1f} s, "
                                f"starting at t={self.trajectory.start_time:.3f} s")
+        self._diagnose(DIAG_OK, "trajectory received", force=True)  # runners wait for this before starting
 
     def _set_mode(self, mode: str, level: int, message: str) -> None:
         if mode != self.mode:
@@ -137,6 +141,10 @@ class ControllerNode(Node):
 
     def _on_state(self, msg) -> None:
         self._last_state_wall = time.monotonic()
+        stamp = stamp_to_seconds(msg.header.stamp)
+        if self.last_state_t is not None and stamp <= self.last_state_t:
+            self._ignore_state(stamp)
+            return
         try:
             state = State.from_msg(msg)
             problem = self.tracker.check_state(state.x)
@@ -148,6 +156,16 @@ class ControllerNode(Node):
         except Exception as exc:  # never let one message take the node down
             self.get_logger().error(f"unexpected error on a state message: {exc!r}")
             self._invalid(stamp_to_seconds(msg.header.stamp), f"error on state: {exc!r}")
+
+    def _ignore_state(self, stamp: float) -> None:
+        """A duplicate or a stamp going backwards: the plant has stepped past it, so no answer."""
+        self.ignored_states += 1
+        self.last_problem = (f"state stamped {stamp:.3f} s is not after the last answered one "
+                             f"({self.last_state_t:.3f} s): ignored")
+        first = self.ignored_states == 1
+        if first or self.ignored_states % 100 == 0:
+            self.get_logger().warning(f"{self.last_problem} ({self.ignored_states} so far)")
+        self._diagnose(DIAG_WARN, self.last_problem, force=first)
 
     def _invalid(self, t: float, problem: str) -> None:
         self.last_problem = problem
@@ -189,7 +207,10 @@ class ControllerNode(Node):
         e = self.last_error
         values = {"mode": self.mode, "sim_time_s": t, "commands": self.commands,
                   "error_l_m": float(e[0]), "error_theta_rad": float(e[2]), "error_phi_rad": float(e[4]),
-                  "gain_schedule": self.law.schedule, "controller_mode": self.law.mode}
+                  "gain_schedule": self.law.schedule, "controller_mode": self.law.mode,
+                  "ignored_states": self.ignored_states, "trajectories_received": self.trajectories_received}
+        if self.trajectory is not None:
+            values["trajectory_start_s"] = self.trajectory.start_time
         for name, n in zip(model.INPUT_NAMES, self.saturated):
             values[f"saturated_steps_{name}"] = int(n)
         if self.last_problem:

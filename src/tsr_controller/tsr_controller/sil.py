@@ -366,6 +366,10 @@ def run(args) -> dict:
         # configure and start the plant
         if args.processes:
             set_remote_parameters(loop, runner, "/plant", {"end_time_s": tf})
+            # the controller must hold the plan before the first state, or it answers t = 0 with the
+            # safe command (a race that made --processes runs differ)
+            loop.until(lambda: int(float(mon.diagnostics.get("tsr_controller", {}).get("trajectories_received", 0)))
+                       >= 1, 30, "the controller's trajectory")
         else:
             plant.set_parameters(_to_params({"end_time_s": tf}))
             loop.until(lambda: controller.trajectory is not None, 30, "the controller's trajectory")
