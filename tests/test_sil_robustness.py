@@ -253,3 +253,34 @@ def test_stamped_stream_counts_duplicates_backwards_and_off_grid():
     assert s.add(400_000_000, row) and not s.add(300_000_000, row)  # backwards
     assert s.ignored == {"invalid": 0, "duplicate": 1, "backwards": 1, "off_grid": 1}
     assert len(s) == 4 and s.missing(4) == 1
+
+
+def test_controller_does_not_answer_duplicate_or_backwards_states_and_reports_them(ros_context):
+    import numpy as np
+    from test_controller_node import make, send_state
+    from tsr_msgs_py.views import State, diagnostic_values
+    from conftest import spin_until
+
+    ctrl, ex, io = make(ros_context)
+    x = np.array([1.0, 10.0, 0.0, 0.0, 0.0, 0.0])
+    send_state(ex, io, 0.1, x)
+    for t in (0.1, 0.0):  # a duplicate, then a stamp going backwards: the plant is past them
+        io["state"].publish(State(t, x).to_msg())
+    assert spin_until(ex, lambda: ctrl.ignored_states == 2, 10)
+    send_state(ex, io, 0.2, x)
+    assert [round(m.header.stamp.nanosec * 1e-9, 3) for m in io["cmds"]] == [0.1, 0.2]
+    values = [diagnostic_values(s) for s in io["diag"] if s.name == "tsr_controller"]
+    assert any("not after the last answered" in v.get("last_problem", "") for v in values)
+    assert max(int(v["ignored_states"]) for v in values) >= 1 and ctrl.ignored_states == 2
+    ex.shutdown()
+
+
+def test_two_process_runs_are_bit_identical(env, saved_plan):
+    finals = []
+    for _ in range(2):
+        res = subprocess.run([TSR_SIL, "--plan", str(saved_plan), "--processes", "--json", "--quiet", "--deviation"],
+                             env=env, capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stdout[-1000:] + res.stderr[-1000:]
+        s = json.loads(res.stdout)
+        finals.append((s["final_state"], s["fuel"], s["lockstep_timeouts"]))
+    assert finals[0] == finals[1] and finals[0][2] == 0
