@@ -22,7 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "controller_node = tsr_controller.controller_node:main",
+            "controller_node = tsr_node_start:controller_node",
             "tsr-sil = tsr_controller.sil:main",
             "tsr-reproduce = tsr_controller.reproduce:main"
         ],

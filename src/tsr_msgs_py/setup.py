@@ -8,6 +8,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    py_modules=["tsr_node_start"],  # stdlib-only entry of the node executables
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
@@ -22,7 +23,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "recorder_node = tsr_msgs_py.recorder_node:main",
+            "recorder_node = tsr_node_start:recorder_node",
             "tsr-bag = tsr_msgs_py.bag_cli:main",
             "tsr-report = tsr_msgs_py.report:main"
         ],

@@ -22,7 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "planner_node = tsr_planner.planner_node:main",
+            "planner_node = tsr_node_start:planner_node",
             "tsr-plan = tsr_planner.cli:main"
         ],
     },

@@ -22,7 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "plant_node = tsr_plant.plant_node:main"
+            "plant_node = tsr_node_start:plant_node"
         ],
     },
 )

@@ -26,6 +26,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from tsr_msgs_py import topics, views
+from tsr_msgs_py.params import declare_checked
 from tsr_plant import scenario
 from tsr_plant.model import ModelError
 
@@ -98,7 +99,7 @@ class PlannerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("planner", **kwargs)
         for name, default, desc in PARAMETERS:
-            self.declare_parameter(name, default, desc)
+            declare_checked(self, name, default, desc)  # int for float taken; bad values refused by name
         config_from_values(self._values())  # fail early on bad overrides
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._lock = threading.Lock()
