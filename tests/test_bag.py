@@ -425,3 +425,99 @@ def test_all_mode_discovers_other_topics_with_their_offered_qos(ctx, tmp_path):
     # history / depth are not part of DDS discovery (the graph reports depth 0, as in rosbag2 bags)
     assert offered[0]["durability"] == "transient_local" and offered[0]["reliability"] == "reliable"
     assert [m.data for _, m in bag.read_decoded(path, ["/not_tsr/chatter"])] == [f"hello {k}" for k in range(5)]
+
+
+# --- loss is never silent ------------------------------------------------------------------------
+STALL_PERIOD_S = 0.01
+
+
+def _state(k):
+    return views.State(STALL_PERIOD_S * k, np.full(6, float(k))).to_msg()
+
+
+def test_stalled_in_process_recorder_reports_what_it_lost(ctx, tmp_path):
+    """The recorder's executor is not spun while 12,000 states go out (more than a Fast DDS reader queues, 5000):
+    whatever did not arrive must be counted, so received + lost == published, and the recording goes on."""
+    from sensor_msgs.msg import JointState
+
+    path = tmp_path / "stall.mcap"
+    rec = BagRecorder("rec_stall", path, [T.STATE], context=ctx)
+    node = rclpy.create_node("stall_pub", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(rec)
+    ex.add_node(node)
+    stats = rec.stats.topic(T.STATE)
+    try:
+        pub = node.create_publisher(JointState, T.STATE, T.STATE_QOS)
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0 and rec.ready())
+        pub.publish(_state(0))  # the stream is established: loss before a publisher's first message is unknowable
+        assert spin_until(ex, lambda: rec.counts().get(T.STATE) == 1)
+        n = 12_000
+        for k in range(1, n):  # recorder stalled: nothing spins
+            pub.publish(_state(k))
+        # then the stream goes on: publish one more state at a time until the recorder has the newest one
+        # (a gap is only visible once a later message arrives)
+        sent = n
+
+        def caught_up():
+            return len(stats.stamps) > 0 and stats.stamps[-1] == int(round(STALL_PERIOD_S * (sent - 1) * 1e9))
+
+        for _ in range(200):
+            pub.publish(_state(sent))
+            sent += 1
+            if spin_until(ex, caught_up, 1.0):
+                break
+        assert caught_up(), f"recorder never received the newest state ({rec.counts()})"
+        s = rec.loss_summary()[T.STATE]
+        assert s["received"] == rec.counts()[T.STATE]
+        assert s["received"] + s["lost"] == sent, s
+        assert s["sequence_lost"] == s["stamp_lost"] == s["lost"]
+    finally:
+        rec.close()
+        ex.shutdown()
+        rec.destroy_node()
+        node.destroy_node()
+    d = bag.info(path)
+    assert d["recorder"]["lost_total"] == s["lost"] and d["recorder"]["received_total"] == s["received"]
+    assert d["recorder"]["topics"][T.STATE]["written"] == d["topics"][0]["count"] == s["received"]
+    if s["lost"]:
+        assert rec.problems and f"{s['lost']} lost" in rec.problems[0]
+        assert f"{s['lost']} lost (estimated)" in bag.format_info(d)
+    else:
+        assert rec.problems == []
+
+
+def test_stopped_standalone_recorder_loses_nothing_silently(ctx, tmp_path):
+    """`tsr-bag record` is stopped (SIGSTOP) while 3,000 states are published with the project's state QoS,
+    then continued: the bag holds every state, or its metadata and the exit report count the missing ones."""
+    from rclpy.duration import Duration
+    from sensor_msgs.msg import JointState
+
+    out = tmp_path / "stopped.mcap"
+    proc = start_cli("record", "--out", str(out), "--topics", T.STATE)
+    node = rclpy.create_node("stop_pub", context=ctx)
+    n = 3000
+    try:
+        pub = node.create_publisher(JointState, T.STATE, T.STATE_QOS)
+        assert wait_for(lambda: pub.get_subscription_count() > 0 or proc.poll() is not None, timeout=20)
+        assert proc.poll() is None, proc.communicate()[1][-2000:]
+        proc.send_signal(signal.SIGSTOP)
+        try:
+            for k in range(n):
+                pub.publish(_state(k))
+        finally:
+            proc.send_signal(signal.SIGCONT)
+        pub.publish(_state(n))  # the stream goes on after the stall
+        assert pub.wait_for_all_acked(Duration(seconds=30))
+    finally:
+        node.destroy_node()
+        rc, stdout, stderr = finish(proc, signal.SIGINT)
+    assert rc == 0, stderr[-2000:]
+    d = bag.info(out)
+    got = d["topics"][0]["count"]
+    lost = d["recorder"]["lost_total"]
+    assert got + lost == n + 1, (got, lost)
+    assert f"lost (estimated from sequence numbers and stamps): {lost}" in stdout
+    assert (lost > 0) == ("WARNING" in stderr and f"{lost} lost" in stderr), stderr[-2000:]
+    xs = [views.State.from_msg(m).x[0] for _, m in bag.read_decoded(out)]
+    assert xs == sorted(xs) and len(set(xs)) == got

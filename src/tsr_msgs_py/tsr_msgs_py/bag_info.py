@@ -7,6 +7,7 @@ from typing import Mapping
 from .bag_reader import BagReader
 from .bag_schema import DEFAULT_CHUNK_SIZE, BagError
 from .bag_writer import BagWriter
+from .recorder_stats import METADATA_NAME, parse_metadata
 
 
 def _summary(path: Path):
@@ -74,6 +75,7 @@ def info(path) -> dict:
         "error": error,
         "chunk_count": chunks,
         "has_rosbag2_metadata": "serialized_metadata" in meta.get("rosbag2", {}),
+        "recorder": parse_metadata(meta.get(METADATA_NAME, {})),  # the recorder's received / lost counts, or None
         "message_count": count,
         "start_ns": start,
         "end_ns": end,
@@ -96,6 +98,13 @@ def format_info(d: Mapping) -> str:
         "NOT finished (no summary, messages counted by scanning)" + (f"; truncated: {d['error']}" if d["truncated"] else ""))
     lines.append(f"State:             {state}")
     lines.append(f"Messages:          {d['message_count']}")
+    rec = d.get("recorder")
+    if rec is not None:
+        lost = [f"{t} {s['lost']}" for t, s in sorted(rec["topics"].items()) if s.get("lost")]
+        lines.append(f"Recorder:          {rec['received_total']} received, {rec['lost_total']} lost (estimated)"
+                     + (": " + ", ".join(lost) if lost else "")
+                     + (f", {rec['duplicates_total']} duplicate stamps" if rec["duplicates_total"] else "")
+                     + (f", {rec['backwards_total']} stamps going backwards" if rec["backwards_total"] else ""))
     width = max((len(t["topic"]) for t in d["topics"]), default=0)
     for i, t in enumerate(d["topics"]):
         head = "Topic information: " if i == 0 else " " * 19
@@ -132,6 +141,9 @@ def recover(src, dst, compression: str = "zstd", chunk_size: int = DEFAULT_CHUNK
             declare_new_channels()
             writer.write(m.topic, None, m.data, m.log_time_ns, m.publish_time_ns, m.sequence)
         declare_new_channels()
+        for name, values in reader.metadata.items():  # e.g. the recorder's counts, when the source was finished
+            if name != "rosbag2":
+                writer.set_metadata(name, values)
     finally:
         writer.close()
     return {"source": str(src), "output": str(dst), "message_count": writer.message_count,

@@ -32,16 +32,17 @@ from .recorder_stats import METADATA_NAME, RecorderStats
 ALL = "all"
 # Hidden from 'all' mode: ROS housekeeping, not run data.
 EXCLUDED_IN_ALL = ("/rosout", "/parameter_events")
-# The recorder must never drop: keep-all history (a keep-last 1000 reader lost ~25% of a
-# 5,000-message cross-process burst in bench/bench_bag.py; keep-all lost none). Fast DDS caps any reader's
-# queue at 5000 samples (default max_samples); beyond that only the publisher's history (topics.LOCKSTEP_DEPTH)
-# keeps what a stalled recorder has not taken yet, and what is lost after all is counted (recorder_stats).
-RECORD_DEPTH = 1000
+# The recorder's queue per topic. Fast DDS caps any reader's queue at 5000 samples (default max_samples), and
+# measured here: a keep-all (or keep-last > 5000) reader that overflows in-process stops receiving for good
+# (the in-process path does not repair the gap: the rest of the run would be missing); a keep-last 5000 reader
+# drops its oldest samples and goes on, and the drop shows as a sequence / stamp gap (recorder_stats). The
+# publishers keep up to topics.LOCKSTEP_DEPTH unacknowledged samples for a recorder process that is stopped.
+RECORD_DEPTH = 5000
 
 
 def _recording_qos(offered: QoSProfile) -> QoSProfile:
-    """Same reliability and durability as offered, keep-all history."""
-    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=max(RECORD_DEPTH, int(offered.depth)),
+    """Same reliability and durability as offered, keep-last RECORD_DEPTH history."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
                       reliability=offered.reliability, durability=offered.durability)
 
 

@@ -35,25 +35,31 @@ def cdr_stamp_ns(data: bytes) -> int | None:
 
 
 def grid_gaps(stamps_ns: Iterable[int], period_ns: int | None = None) -> dict:
-    """Missing, duplicate and backwards stamps of a stream stamped on a grid t_k = k * period, in arrival order.
+    """Missing, duplicate and backwards stamps of a stream stamped on a grid t_k = k * period.
 
-    period_ns: the grid step; None infers it as the typical smallest step (the median of the steps within 1.5x
-    of the smallest one), and gives lost = None when fewer than half of the steps are that step (not a grid).
+    duplicates / backwards: steps in arrival order that repeat / go below the previous stamp. lost: grid points
+    between the smallest and the largest stamp that never arrived. period_ns: the grid step; None infers it as
+    the typical smallest step between distinct stamps (the median of the steps within 1.5x of the smallest), and
+    gives lost = None when fewer than half of the steps are that step (not a grid: no estimate rather than a
+    wrong one).
     """
     s = list(stamps_ns)
     diffs = [b - a for a, b in zip(s, s[1:])]
-    pos = sorted(d for d in diffs if d > 0)
     out = {"stamps": len(s), "duplicates": sum(1 for d in diffs if d == 0),
            "backwards": sum(1 for d in diffs if d < 0), "period_ns": period_ns, "lost": 0 if len(s) < 2 else None}
-    if not pos:
+    u = sorted(set(s))
+    steps = [b - a for a, b in zip(u, u[1:])]
+    if not steps:
+        out["lost"] = 0
         return out
     if period_ns is None:
-        cluster = [d for d in pos if d <= 1.5 * pos[0]]
-        if 2 * len(cluster) < len(pos):
+        low = sorted(steps)
+        cluster = [d for d in low if d <= 1.5 * low[0]]
+        if 2 * len(cluster) < len(steps):
             return out
         period_ns = cluster[len(cluster) // 2]
     out["period_ns"] = int(period_ns)
-    out["lost"] = int(sum(round(d / period_ns) - 1 for d in pos if d > 1.5 * period_ns))
+    out["lost"] = int(sum(round(d / period_ns) - 1 for d in steps if d > 1.5 * period_ns))
     return out
 
 
@@ -64,6 +70,7 @@ class SequenceGaps:
         self.streams: list[list[int]] = []  # [last sequence number, last update tick] per publisher stream
         self.lost = 0
         self.restarts = 0  # a stream replaced by a writer that started again at a lower number
+        self.unseen_before_first = 0  # numbers below the first one seen of each stream: sent before we matched, or lost
         self._tick = 0
 
     def feed(self, seq: int, publishers: int | Callable[[], int] | None = None) -> int:
@@ -71,6 +78,8 @@ class SequenceGaps:
 
         publishers: how many publishers the topic has now (or a callable asked only when `seq` does not continue a
         stream); None: assume as many as streams seen.
+        Loss before the first message seen of a publisher cannot be told from messages sent before the subscription
+        matched: it is counted apart, in `unseen_before_first`, not in `lost`.
         """
         seq = int(seq)
         if seq <= 0:  # the rmw does not number samples
@@ -87,6 +96,7 @@ class SequenceGaps:
                 self.streams.remove(min(self.streams, key=lambda st: st[1]))
         if not self.streams or (n_pub is not None and len(self.streams) < n_pub):
             self.streams.append([seq, self._tick])  # first message of a publisher: it may start anywhere
+            self.unseen_before_first += seq - 1
             return 0
         below = [st for st in self.streams if st[0] < seq]
         if seq == 1 or not below:  # a new writer replaced one that left (restart)
@@ -122,7 +132,7 @@ class TopicStats:
 
     def summary(self) -> dict:
         out = {"received": self.received, "lost": 0, "sequence_lost": self.seq.lost,
-               "publisher_restarts": self.seq.restarts}
+               "publisher_restarts": self.seq.restarts, "unseen_before_first": self.seq.unseen_before_first}
         if self.grid:
             g = grid_gaps(self.stamps)
             out.update(stamp_lost=g["lost"], duplicates=g["duplicates"], backwards=g["backwards"],
