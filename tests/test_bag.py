@@ -64,6 +64,22 @@ def run_cli(*args, timeout=30):
                           text=True, timeout=timeout)
 
 
+def wait_for_line(proc, prefix, timeout=20.0):
+    """Read proc's stdout until a line starts with `prefix` (True) or the timeout / process end (False)."""
+    import select
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stdout], [], [], 0.1)
+        if ready:
+            line = proc.stdout.readline()
+            if line.startswith(prefix):
+                return True
+            if not line and proc.poll() is not None:
+                return False
+    return False
+
+
 def finish(proc, sig, timeout=15):
     proc.send_signal(sig)
     try:
@@ -387,13 +403,13 @@ def test_play_republishes_counts_order_and_bytes(ctx, tmp_path, rate):
 
 def test_cli_errors_are_clear(tmp_path):
     r = run_cli("info", str(tmp_path / "missing.mcap"))
-    assert r.returncode == 1 and "no such file" in r.stderr
+    assert r.returncode == 2 and "no such file" in r.stderr
     (tmp_path / "bad.mcap").write_text("hello")
     r = run_cli("recover", str(tmp_path / "bad.mcap"))
-    assert r.returncode == 1 and "not an MCAP file" in r.stderr
+    assert r.returncode == 2 and "not an MCAP file" in r.stderr
     _bag_to_play(tmp_path / "p.mcap")
     r = run_cli("play", str(tmp_path / "p.mcap"), "--topics", "/nope")
-    assert r.returncode == 1 and "topics not in" in r.stderr
+    assert r.returncode == 2 and "not in" in r.stderr and "/nope" in r.stderr
 
 
 def test_all_mode_discovers_other_topics_with_their_offered_qos(ctx, tmp_path):
@@ -500,7 +516,7 @@ def test_stopped_standalone_recorder_loses_nothing_silently(ctx, tmp_path):
     try:
         pub = node.create_publisher(JointState, T.STATE, T.STATE_QOS)
         assert wait_for(lambda: pub.get_subscription_count() > 0 or proc.poll() is not None, timeout=20)
-        assert proc.poll() is None, proc.communicate()[1][-2000:]
+        assert wait_for_line(proc, "matched " + T.STATE, timeout=20)  # the recorder's side of the match, too
         proc.send_signal(signal.SIGSTOP)
         try:
             for k in range(n):
@@ -518,6 +534,7 @@ def test_stopped_standalone_recorder_loses_nothing_silently(ctx, tmp_path):
     lost = d["recorder"]["lost_total"]
     assert got + lost == n + 1, (got, lost)
     assert f"lost (estimated from sequence numbers and stamps): {lost}" in stdout
+    assert d["recorder"]["topics"][T.STATE]["unseen_before_first"] == 0
     assert (lost > 0) == ("WARNING" in stderr and f"{lost} lost" in stderr), stderr[-2000:]
     xs = [views.State.from_msg(m).x[0] for _, m in bag.read_decoded(out)]
     assert xs == sorted(xs) and len(set(xs)) == got

@@ -130,7 +130,7 @@ def test_cli_writes_figures_and_json(tmp_path):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000, name
     r = subprocess.run([sys.executable, "-m", "tsr_msgs_py.report", str(tmp_path / "none.mcap")], env=env,
                        capture_output=True, text=True, timeout=60)
-    assert r.returncode == 1 and "no such file" in r.stderr
+    assert r.returncode == 2 and "no such file" in r.stderr
 
 
 def test_bag_without_states_is_a_clear_error(tmp_path):

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from .bag import BagError, BagReader, format_info, info, qos_profiles, recover
+from .cli_checks import OneLineParser, UsageError, check_bag, check_out_file, fail, number
 
 CLOCK_TOPIC = "/clock"
 
@@ -134,10 +135,20 @@ def _cmd_record(args) -> int:
     return run(args)
 
 
+def _check_play(args) -> None:
+    check_bag(args.bag)
+    if args.topics:
+        have = {t["topic"] for t in info(args.bag)["topics"]}
+        missing = sorted(set(args.topics) - have)
+        if missing:
+            raise UsageError(f"--topics: not in {args.bag}: {', '.join(missing)}")
+
+
 def _cmd_play(args) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    _check_play(args)
     stop = []
     old = {s: signal.signal(s, lambda n, f: stop.append(n)) for s in (signal.SIGINT, signal.SIGTERM)}
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -158,14 +169,16 @@ def _cmd_play(args) -> int:
 
 
 def _cmd_info(args) -> int:
-    d = info(args.bag)
-    print(json.dumps(d, indent=2) if args.json else format_info(d))
+    d = info(check_bag(args.bag))
+    print(json.dumps(d, indent=2, allow_nan=False) if args.json else format_info(d))
     return 0
 
 
 def _cmd_recover(args) -> int:
-    src = Path(args.bag)
-    out = Path(args.out) if args.out else src.with_name(src.stem + ".recovered.mcap")
+    src = check_bag(args.bag)
+    out = check_out_file(Path(args.out) if args.out else src.with_name(src.stem + ".recovered.mcap"))
+    if out.resolve() == src.resolve():
+        raise UsageError(f"--out {out}: must differ from the bag it recovers")
     r = recover(src, out)
     state = f"source truncated ({r['source_error']})" if r["source_truncated"] else "source was complete"
     print(f"recovered {r['message_count']} messages into {out}; {state}")
@@ -177,20 +190,21 @@ def _cmd_recover(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from .recorder_node import add_arguments
 
-    p = argparse.ArgumentParser(prog="tsr-bag", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="tsr-bag", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     rec = sub.add_parser("record", help="record topics to an MCAP file (SIGINT / SIGTERM finalize it)")
     add_arguments(rec)
     rec.set_defaults(func=_cmd_record)
     pl = sub.add_parser("play", help="republish a bag's messages with their original timing")
     pl.add_argument("bag")
-    pl.add_argument("--rate", "-r", type=float, default=1.0, help="time scale (0: as fast as possible)")
+    pl.add_argument("--rate", "-r", type=number(float, lo=0.0), default=1.0, help="time scale (0: as fast as possible)")
     pl.add_argument("--topics", nargs="+", default=None, help="only these topics")
     pl.add_argument("--clock", action="store_true", help="publish /clock from the bag time")
-    pl.add_argument("--clock-hz", type=float, default=40.0, help="/clock rate while waiting [Hz]")
+    pl.add_argument("--clock-hz", type=number(float, lo=0.0, lo_open=True, what=" Hz"), default=40.0,
+                    help="/clock rate while waiting [Hz]")
     pl.add_argument("--wait-for-subscribers", action="store_true",
                     help="wait (up to --wait-timeout s) until every played topic has a subscriber")
-    pl.add_argument("--wait-timeout", type=float, default=10.0)
+    pl.add_argument("--wait-timeout", type=number(float, lo=0.0, what=" s"), default=10.0)
     pl.set_defaults(func=_cmd_play)
     inf = sub.add_parser("info", help="topics, types, counts, duration (works on unfinished files)")
     inf.add_argument("bag")
@@ -204,14 +218,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Exit codes: 0 done, 2 bad input (one stderr line naming it, checked before any work), 1 failure while
+    working, 130 interrupted (play)."""
     args, _ros_args = build_parser().parse_known_args(argv)
+    prog = f"tsr-bag {args.cmd}"
     try:
         return args.func(args)
-    except BagError as exc:
-        print(f"tsr-bag {args.cmd}: {exc}", file=sys.stderr)
-        return 1
-    except OSError as exc:
-        print(f"tsr-bag {args.cmd}: {exc}", file=sys.stderr)
+    except UsageError as exc:
+        return fail(prog, exc)
+    except (BagError, OSError) as exc:
+        print(f"{prog}: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
 
 

@@ -5,6 +5,7 @@ optionally the trajectory the run tracked. Fuel is integral |F| dt per thruster 
 """
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -58,7 +59,7 @@ def saturation_percent(u: np.ndarray, lower=PLANT_LOWER, upper=PLANT_UPPER, tol=
 
 
 def settling_time(t: np.ndarray, err: np.ndarray, threshold: float) -> float:
-    """First time after which |err| stays below threshold (nan if it never settles)."""
+    """First time after which |err| stays below threshold (nan if it never settles; JSON: null, see dumps)."""
     above = np.nonzero(np.abs(err) > threshold)[0]
     if above.size == 0:
         return float(t[0])
@@ -95,3 +96,26 @@ def summary(t, x, u, d: float, trajectory=None, capture_xz=CAPTURE_POINT_XZ_M, s
         out["max_position_error_C_m"] = float(pos_err.max())
         out["settling_time_s"] = settling_time(t, pos_err, settle_m)  # C within settle_m of C*(t) from then on
     return out
+
+
+def json_safe(obj):
+    """`obj` with every non-finite float (a run that never settles: nan) as None and numpy scalars / arrays as
+    plain Python, so that it is strict JSON."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def dumps(obj, **kwargs) -> str:
+    """Strict JSON of a summary (NaN / Infinity -> null; json.dumps(allow_nan=False) guards the rest)."""
+    return json.dumps(json_safe(obj), allow_nan=False, **kwargs)

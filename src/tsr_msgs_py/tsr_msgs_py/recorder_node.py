@@ -27,6 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from . import topics as T
 from .bag import DEFAULT_CHUNK_SIZE, BagWriter, message_class, normalize_type
+from .cli_checks import OneLineParser, UsageError, check_out_file, fail, number
 from .recorder_stats import METADATA_NAME, RecorderStats
 
 ALL = "all"
@@ -166,6 +167,11 @@ class BagRecorder(Node):
                 return False
         return True
 
+    def matched_publishers(self) -> dict[str, int]:
+        """Publishers our subscription has matched, per recorded topic (messages sent before a match are not
+        received by a volatile subscription)."""
+        return {t: s.get_publisher_count() for t, s in self._subs.items() if s is not None}
+
     @property
     def recorded_topics(self) -> list[str]:
         return [t for t, s in self._subs.items() if s is not None]
@@ -210,7 +216,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="topics to record (default: all TSR topics of tsr_msgs_py.topics)")
     parser.add_argument("--all", "-a", action="store_true", help="record every discovered topic")
     parser.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd")
-    parser.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE, help="chunk size in bytes")
+    parser.add_argument("--chunk-size", type=number(int, lo=1, what=" bytes"), default=DEFAULT_CHUNK_SIZE,
+                        help="chunk size in bytes")
     parser.add_argument("--node-name", default="tsr_bag_recorder")
     parser.add_argument("--use-sim-time", action="store_true", help="log times from /clock")
 
@@ -222,10 +229,14 @@ def run(args) -> int:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
+    prog = getattr(args, "prog", "tsr-bag record")
     out = args.out or time.strftime("tsr_%Y%m%d_%H%M%S.mcap")
     if args.all and args.topics:
-        print("tsr-bag record: give either --topics or --all, not both", file=sys.stderr)
-        return 2
+        return fail(prog, "give either --topics or --all, not both")
+    try:  # before any ROS work
+        check_out_file(out)
+    except UsageError as exc:
+        return fail(prog, exc)
     topics = ALL if args.all else args.topics
     stop = []
 
@@ -247,8 +258,13 @@ def run(args) -> int:
         print(f"recording to {rec.path} ({'all topics' if topics == ALL else ', '.join(rec._wanted)})", flush=True)
         executor = SingleThreadedExecutor()
         executor.add_node(rec)
+        matched: set[str] = set()
         while not stop:
             executor.spin_once(timeout_sec=0.1)
+            for topic, n in rec.matched_publishers().items():  # tell when a topic's publishers are matched
+                if n and topic not in matched:
+                    matched.add(topic)
+                    print(f"matched {topic} ({n} publisher{'s' if n > 1 else ''})", flush=True)
         drain(executor, rec)
         rec.close()
         counts = rec.counts()
@@ -272,9 +288,10 @@ def run(args) -> int:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="recorder_node", description="Record TSR topics to a rosbag2-compatible MCAP file.")
+    parser = OneLineParser(prog="recorder_node", description="Record TSR topics to a rosbag2-compatible MCAP file.")
     add_arguments(parser)
     args, _ros_args = parser.parse_known_args(argv)
+    args.prog = parser.prog
     return run(args)
 
 

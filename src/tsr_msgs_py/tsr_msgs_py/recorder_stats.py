@@ -180,6 +180,9 @@ class RecorderStats:
                 parts.append(f"{s['duplicates']} duplicate stamps")
             if s.get("backwards"):
                 parts.append(f"{s['backwards']} stamps going backwards")
+            if self.topics[name].grid and s["unseen_before_first"]:
+                parts.append(f"the first {s['unseen_before_first']} messages never seen (sent before the recorder "
+                             "matched the publisher, or lost)")
             if parts:
                 lines.append(f"{name}: {s['received']} received, " + ", ".join(parts))
         return lines

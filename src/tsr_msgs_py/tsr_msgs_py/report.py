@@ -13,9 +13,7 @@ Figures (PNG, headless matplotlib), after the chapter's Figs. 5.3-5.6:
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import math
 import sys
 from pathlib import Path
@@ -24,7 +22,8 @@ import numpy as np
 
 from . import metrics
 from . import topics as T
-from .bag import BagError, BagReader, decode
+from .bag import BagError, BagReader, decode, info
+from .cli_checks import OneLineParser, UsageError, check_bag, check_out_dir, fail, number
 
 DEFAULT_D_M = 0.3  # C to robot centre B [m] (model.Params default)
 THRUSTER_NAMES = metrics.THRUSTERS  # ("F_Bx", "F_Bz", "F_M")
@@ -78,6 +77,8 @@ class Run:
     trajectory: object | None
     counts: dict
     truncated: bool
+    invalid: dict = dataclasses.field(default_factory=dict)  # topic -> messages skipped (undecodable / invalid)
+    first_invalid: dict = dataclasses.field(default_factory=dict)  # topic -> why the first one was skipped
 
 
 def load_run(path, input_topic: str | None = None) -> Run:
@@ -91,6 +92,8 @@ def load_run(path, input_topic: str | None = None) -> Run:
     traj = None
     counts: dict[str, int] = {}
     wanted = [T.STATE, T.TRAJECTORY, *inputs]
+    invalid: dict[str, int] = {}
+    first_invalid: dict[str, str] = {}
     for m in reader.messages(wanted):
         counts[m.topic] = counts.get(m.topic, 0) + 1
         try:
@@ -103,8 +106,13 @@ def load_run(path, input_topic: str | None = None) -> Run:
             else:
                 c = Command.from_msg(msg)
                 inputs[m.topic].append(np.concatenate([[c.t], c.u]))
-        except ValidationError as exc:
-            raise BagError(f"{path}: invalid message on {m.topic} at log time {m.log_time_ns} ns: {exc}") from None
+        except BagError:
+            raise  # a type not installed here: nothing of the bag could be read
+        except Exception as exc:  # ValidationError, or CDR that does not deserialize: skip it and count it
+            invalid[m.topic] = invalid.get(m.topic, 0) + 1
+            if m.topic not in first_invalid:
+                why = exc if isinstance(exc, ValidationError) else f"{type(exc).__name__}: {exc}"
+                first_invalid[m.topic] = f"log time {m.log_time_ns} ns: {' '.join(str(why).split())}"
     if len(states) < 2:
         raise BagError(f"{path}: needs at least 2 messages on {T.STATE}, found {len(states)}")
     if input_topic is None:
@@ -114,7 +122,8 @@ def load_run(path, input_topic: str | None = None) -> Run:
     st = np.array(sorted(states, key=lambda r: r[0]))
     ins = np.array(sorted(inputs[input_topic], key=lambda r: r[0])).reshape(-1, 5)
     u = hold_inputs(st[:, 0], ins[:, 0], ins[:, 1:])
-    return Run(st[:, 0], st[:, 1:], ins[:, 0], ins[:, 1:], u, input_topic, traj, counts, reader.truncated)
+    return Run(st[:, 0], st[:, 1:], ins[:, 0], ins[:, 1:], u, input_topic, traj, counts, reader.truncated, invalid,
+               first_invalid)
 
 
 def report(path, d: float = DEFAULT_D_M, input_topic: str | None = None) -> tuple[dict, Run]:
@@ -123,9 +132,24 @@ def report(path, d: float = DEFAULT_D_M, input_topic: str | None = None) -> tupl
     out.update({"bag": str(path), "input_topic": run.input_topic, "input_count": int(run.t_u.size),
                 "state_count": int(run.t.size), "has_trajectory": run.trajectory is not None,
                 "bag_truncated": run.truncated, "d_m": d,
+                "skipped_messages": dict(sorted(run.invalid.items())),  # invalid / undecodable, per topic
+                "skipped_messages_total": int(sum(run.invalid.values())),
+                "skipped_first_reason": dict(sorted(run.first_invalid.items())),
+                "recorder_lost_total": _recorder_lost(path),
                 "limits": {"deploy_accel_mps2": [float(metrics.PLANT_LOWER[0]), float(metrics.PLANT_UPPER[0])],
                            "thrust_max_N": float(metrics.PLANT_UPPER[1])}})
     return out, run
+
+
+def _recorder_lost(path) -> int | None:
+    """The recorder's estimate of messages lost while recording (metadata "tsr_recorder"), None if not recorded."""
+    rec = info(path).get("recorder")
+    return None if rec is None else int(rec["lost_total"])
+
+
+def to_json(summary: dict, **kwargs) -> str:
+    """Strict JSON (no NaN: a run that never settles gives "settling_time_s": null)."""
+    return metrics.dumps(summary, **kwargs)
 
 
 # --- figures -----------------------------------------------------------------------------------
@@ -265,32 +289,42 @@ def format_summary(s: dict) -> str:
     lines.append("fuel [N s]: " + ", ".join(f"{n} {f[n]:.4g}" for n in THRUSTER_NAMES)
                  + f", total {f['total']:.4g}; J = {f['J']:.4g} N^2 s")
     lines.append("saturation [% of steps]: " + ", ".join(f"{k} {v:.1f}" for k, v in s["saturation_percent"].items()))
+    if s.get("skipped_messages_total"):
+        lines.append(f"WARNING: skipped {s['skipped_messages_total']} invalid messages: " + "; ".join(
+            f"{t} {n} (first at {s['skipped_first_reason'].get(t, '?')})" for t, n in s["skipped_messages"].items()))
+    if s.get("recorder_lost_total"):
+        lines.append(f"WARNING: the recorder lost about {s['recorder_lost_total']} messages (tsr-bag info for details)")
     if s.get("figures"):
         lines.append("figures: " + ", ".join(s["figures"]))
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="tsr-report", description="Metrics and the chapter's figures from a TSR bag.")
+    p = OneLineParser(prog="tsr-report", description="Metrics and the chapter's figures from a TSR bag.")
     p.add_argument("bag")
     p.add_argument("--out", "-o", default=None, help="directory for summary.json and figures (default: BAG_report/)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
-    p.add_argument("--d", type=float, default=DEFAULT_D_M, help="distance C to robot centre B [m]")
-    p.add_argument("--input-topic", default=None, help="inputs to integrate (default: applied command if recorded)")
+    p.add_argument("--d", type=number(float, lo=0.0, lo_open=True, what=" [m]"), default=DEFAULT_D_M,
+                   help="distance C to robot centre B [m]")
+    p.add_argument("--input-topic", default=None, choices=[T.APPLIED_COMMAND, T.COMMAND],
+                   help="inputs to integrate (default: applied command if recorded)")
     p.add_argument("--no-figures", action="store_true")
     args = p.parse_args(argv)
+    try:  # every input checked before any work
+        bag_path = check_bag(args.bag)
+        out_dir = check_out_dir(Path(args.out) if args.out else bag_path.with_name(bag_path.stem + "_report"))
+    except UsageError as exc:
+        return fail(p.prog, exc)
     try:
-        summary, run = report(args.bag, args.d, args.input_topic)
-    except BagError as exc:
-        print(f"tsr-report: {exc}", file=sys.stderr)
-        return 1
-    bag_path = Path(args.bag)
-    out_dir = Path(args.out) if args.out else bag_path.with_name(bag_path.stem + "_report")
+        summary, run = report(bag_path, args.d, args.input_topic)
+    except BagError as exc:  # e.g. no states: the bag is not a TSR run
+        return fail(p.prog, exc)
     if not args.no_figures:
         summary["figures"] = [str(pth) for pth in make_figures(run, out_dir, args.d)]
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
-    print(json.dumps(summary, indent=2, default=float) if args.json else format_summary(summary))
+    text = to_json(summary, indent=2)
+    (out_dir / "summary.json").write_text(text + "\n")
+    print(text if args.json else format_summary(summary))
     return 0
 
 
