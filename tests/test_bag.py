@@ -65,18 +65,21 @@ def run_cli(*args, timeout=30):
 
 
 def wait_for_line(proc, prefix, timeout=20.0):
-    """Read proc's stdout until a line starts with `prefix` (True) or the timeout / process end (False)."""
+    """Read proc's stdout (unbuffered, so a later communicate() gets the rest) until a line starts with `prefix`
+    (True), or the timeout / the process's end (False)."""
     import select
 
+    fd, buf = proc.stdout.fileno(), b""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        ready, _, _ = select.select([proc.stdout], [], [], 0.1)
+        if any(line.startswith(prefix.encode()) for line in buf.split(b"\n")[:-1]):
+            return True
+        ready, _, _ = select.select([fd], [], [], 0.1)
         if ready:
-            line = proc.stdout.readline()
-            if line.startswith(prefix):
-                return True
-            if not line and proc.poll() is not None:
+            chunk = os.read(fd, 4096)
+            if not chunk:
                 return False
+            buf += chunk
     return False
 
 
