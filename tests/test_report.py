@@ -139,3 +139,54 @@ def test_bag_without_states_is_a_clear_error(tmp_path):
         w.add_topic(T.STATE, JS, T.STATE_QOS)
     with pytest.raises(bag.BagError, match="at least 2 messages on /tsr/state"):
         report.report(path)
+
+
+def test_invalid_messages_are_skipped_and_counted_not_fatal(tmp_path):
+    """One bad /tsr/command message (wrong joint names) and one undecodable one, in a bag whose inputs come from
+    the applied command: the report is the same as without them and says what it skipped."""
+    from sensor_msgs.msg import JointState
+
+    clean = tmp_path / "clean.mcap"
+    write_fake_bag(clean, input_topic=T.APPLIED_COMMAND)
+    dirty = tmp_path / "dirty.mcap"
+    write_fake_bag(dirty, input_topic=T.APPLIED_COMMAND)
+    bad = JointState(name=["nope"], effort=[1.0])
+    with bag.BagWriter(dirty.with_suffix(".tmp.mcap")) as w:  # copy, then append the two bad messages
+        for m in bag.read_messages(dirty):
+            w.write(m.topic, m.type, m.data, m.log_time_ns, m.publish_time_ns)
+        w.write(T.COMMAND, JS, serialize(bad), int(3e9))
+        w.write(T.COMMAND, JS, b"\x00\x01\x00\x00\xff\xff", int(3e9) + 1)
+    dirty = dirty.with_suffix(".tmp.mcap")
+    s_clean, _ = report.report(clean)
+    s, run = report.report(dirty)
+    assert s["skipped_messages"] == {T.COMMAND: 2} and s["skipped_messages_total"] == 2
+    assert "command" in s["skipped_first_reason"][T.COMMAND]
+    assert run.input_topic == T.APPLIED_COMMAND
+    for key in ("final_error_C_m", "fuel", "saturation_percent", "max_error_l"):
+        assert s[key] == s_clean[key], key
+    assert "WARNING: skipped 2 invalid messages" in report.format_summary(s)
+    assert s_clean["skipped_messages_total"] == 0 and s_clean["recorder_lost_total"] is None
+
+
+def test_a_run_that_never_settles_gives_null_not_nan(tmp_path):
+    path = tmp_path / "fake.mcap"
+    write_fake_bag(path)  # C stays ~2.8 m off the plan: never within 0.05 m
+    s, _ = report.report(path)
+    assert math.isnan(s["settling_time_s"])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([SRC_DIR] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    out = tmp_path / "rep"
+    r = subprocess.run([sys.executable, "-m", "tsr_msgs_py.report", str(path), "--out", str(out), "--json",
+                        "--no-figures"], env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+
+    def strict(text):
+        def refuse(c):
+            raise ValueError(f"not JSON: {c}")
+        return json.loads(text, parse_constant=refuse)
+
+    assert strict(r.stdout)["settling_time_s"] is None
+    assert strict((out / "summary.json").read_text())["settling_time_s"] is None
+    with pytest.raises(ValueError):
+        json.dumps({"x": float("nan")}, allow_nan=False)
+    assert report.to_json({"a": [float("inf"), np.float64(1.5), np.int64(2)]}) == '{"a": [null, 1.5, 2]}'
