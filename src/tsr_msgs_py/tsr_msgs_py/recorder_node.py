@@ -27,21 +27,23 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from . import topics as T
 from .bag import DEFAULT_CHUNK_SIZE, BagWriter, message_class, normalize_type
+from .cli_checks import OneLineParser, UsageError, check_out_file, fail, number
 from .recorder_stats import METADATA_NAME, RecorderStats
 
 ALL = "all"
 # Hidden from 'all' mode: ROS housekeeping, not run data.
 EXCLUDED_IN_ALL = ("/rosout", "/parameter_events")
-# The recorder must never drop: keep-all history (a keep-last 1000 reader lost ~25% of a
-# 5,000-message cross-process burst in bench/bench_bag.py; keep-all lost none). Fast DDS caps any reader's
-# queue at 5000 samples (default max_samples); beyond that only the publisher's history (topics.LOCKSTEP_DEPTH)
-# keeps what a stalled recorder has not taken yet, and what is lost after all is counted (recorder_stats).
-RECORD_DEPTH = 1000
+# The recorder's queue per topic. Fast DDS caps any reader's queue at 5000 samples (default max_samples), and
+# measured here: a keep-all (or keep-last > 5000) reader that overflows in-process stops receiving for good
+# (the in-process path does not repair the gap: the rest of the run would be missing); a keep-last 5000 reader
+# drops its oldest samples and goes on, and the drop shows as a sequence / stamp gap (recorder_stats). The
+# publishers keep up to topics.LOCKSTEP_DEPTH unacknowledged samples for a recorder process that is stopped.
+RECORD_DEPTH = 5000
 
 
 def _recording_qos(offered: QoSProfile) -> QoSProfile:
-    """Same reliability and durability as offered, keep-all history."""
-    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=max(RECORD_DEPTH, int(offered.depth)),
+    """Same reliability and durability as offered, keep-last RECORD_DEPTH history."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
                       reliability=offered.reliability, durability=offered.durability)
 
 
@@ -165,6 +167,11 @@ class BagRecorder(Node):
                 return False
         return True
 
+    def matched_publishers(self) -> dict[str, int]:
+        """Publishers our subscription has matched, per recorded topic (messages sent before a match are not
+        received by a volatile subscription)."""
+        return {t: s.get_publisher_count() for t, s in self._subs.items() if s is not None}
+
     @property
     def recorded_topics(self) -> list[str]:
         return [t for t, s in self._subs.items() if s is not None]
@@ -209,7 +216,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="topics to record (default: all TSR topics of tsr_msgs_py.topics)")
     parser.add_argument("--all", "-a", action="store_true", help="record every discovered topic")
     parser.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd")
-    parser.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE, help="chunk size in bytes")
+    parser.add_argument("--chunk-size", type=number(int, lo=1, what=" bytes"), default=DEFAULT_CHUNK_SIZE,
+                        help="chunk size in bytes")
     parser.add_argument("--node-name", default="tsr_bag_recorder")
     parser.add_argument("--use-sim-time", action="store_true", help="log times from /clock")
 
@@ -221,10 +229,14 @@ def run(args) -> int:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
+    prog = getattr(args, "prog", "tsr-bag record")
     out = args.out or time.strftime("tsr_%Y%m%d_%H%M%S.mcap")
     if args.all and args.topics:
-        print("tsr-bag record: give either --topics or --all, not both", file=sys.stderr)
-        return 2
+        return fail(prog, "give either --topics or --all, not both")
+    try:  # before any ROS work
+        check_out_file(out)
+    except UsageError as exc:
+        return fail(prog, exc)
     topics = ALL if args.all else args.topics
     stop = []
 
@@ -246,8 +258,13 @@ def run(args) -> int:
         print(f"recording to {rec.path} ({'all topics' if topics == ALL else ', '.join(rec._wanted)})", flush=True)
         executor = SingleThreadedExecutor()
         executor.add_node(rec)
+        matched: set[str] = set()
         while not stop:
             executor.spin_once(timeout_sec=0.1)
+            for topic, n in rec.matched_publishers().items():  # tell when a topic's publishers are matched
+                if n and topic not in matched:
+                    matched.add(topic)
+                    print(f"matched {topic} ({n} publisher{'s' if n > 1 else ''})", flush=True)
         drain(executor, rec)
         rec.close()
         counts = rec.counts()
@@ -271,9 +288,10 @@ def run(args) -> int:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="recorder_node", description="Record TSR topics to a rosbag2-compatible MCAP file.")
+    parser = OneLineParser(prog="recorder_node", description="Record TSR topics to a rosbag2-compatible MCAP file.")
     add_arguments(parser)
     args, _ros_args = parser.parse_known_args(argv)
+    args.prog = parser.prog
     return run(args)
 
 
