@@ -173,3 +173,14 @@ def test_min_tether_tension_parameter(graph):
         assert graph.node._last.trajectory.info["tension_min_at_nodes_N"] >= -1e-6
     finally:
         graph.node.set_parameters([Parameter("min_tether_tension_N", value=-1.0)])
+
+
+def test_cost_parameter(graph):
+    from tsr_planner.planner_node import config_from_values
+
+    assert graph.node.get_parameter("cost").value == "energy"
+    assert "fuel" in graph.node.describe_parameter("cost").description
+    assert config_from_values({"cost": "fuel"}).cost == "fuel"
+    res = graph.node.set_parameters([Parameter("cost", value="time")])[0]
+    assert not res.successful and "cost" in res.reason
+    assert graph.node.get_parameter("cost").value == "energy"

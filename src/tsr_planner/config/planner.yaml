@@ -4,6 +4,7 @@ planner:
   ros__parameters:
     scenario: chapter            # boundary conditions of section 5.3
     model: coupled               # coupled | chapter | rod
+    cost: energy                 # energy (int 1/2 sum F^2 dt, eq. 5.31) | fuel (int sum |F| dt; docs/planner.md)
     initial_deviation: false     # plan from the chapter's deviated state (l0 + 0.1 m, theta0 + 5 deg)
     deploy_accel_min: -0.2       # m/s^2, planning limits of section 5.3
     deploy_accel_max: -0.02      # m/s^2

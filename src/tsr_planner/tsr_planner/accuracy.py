@@ -47,26 +47,28 @@ def _hold_sequence(variant: str, substeps: int, periods: int) -> ca.Function:
     return _hold_step(variant, substeps).mapaccum("hold_sequence", periods)
 
 
-def held_controls(solution, cfg, control_period_s: float = CONTROL_PERIOD_S):
+def held_controls(solution, cfg, control_period_s: float = CONTROL_PERIOD_S, clip: bool = True):
     """Period start times t_k, lengths dt_k and the held controls u*(t_k + dt_k / 2) (clipped to the bounds)."""
     tf = solution.tf
     n = max(1, int(math.ceil(tf / control_period_s - 1e-9)))
     t_k = np.arange(n) * control_period_s
     dt_k = np.minimum(control_period_s, tf - t_k)
     _, u = solution.evaluate(np.minimum(t_k + 0.5 * dt_k, tf))
-    return t_k, dt_k, np.clip(u, cfg.input_lower, cfg.input_upper)
+    return t_k, dt_k, (np.clip(u, cfg.input_lower, cfg.input_upper) if clip else u)
 
 
-def resimulate(solution, cfg, control_period_s: float = CONTROL_PERIOD_S, substeps: int = 8) -> dict:
-    """Fly the plan's controls open loop on its model (see the module doc); the accuracy figures."""
-    t_k, dt_k, u = held_controls(solution, cfg, control_period_s)
+def resimulate(solution, cfg, control_period_s: float = CONTROL_PERIOD_S, substeps: int = 8,
+               clip: bool = True) -> dict:
+    """Fly the plan's controls open loop on its model (see the module doc); the accuracy figures. clip=False
+    applies the control polynomials as they are (with a short period: the accuracy of the plan itself)."""
+    t_k, dt_k, u = held_controls(solution, cfg, control_period_s, clip)
     seq = _hold_sequence(cfg.model, int(substeps), t_k.size)
     xs = np.asarray(seq(solution.X[0], np.vstack([u.T, dt_k[None, :]]), cfg.params.vector())).T  # after each period
     x_end, x_plan = xs[-1], solution.X[-1]
     c_miss = float(np.linalg.norm(tsr_model.point_C(x_end) - tsr_model.point_C(x_plan)))
     phi_excess = math.degrees(float(np.max(np.maximum(xs[:, 4] - cfg.phi_max, cfg.phi_min - xs[:, 4]))))
     return {"c_miss_m": c_miss, "phi_excess_deg": phi_excess, "final_state_error": (x_end - x_plan).tolist(),
-            "control_period_s": control_period_s, "periods": int(t_k.size), "substeps": int(substeps)}
+            "control_period_s": control_period_s, "periods": int(t_k.size), "substeps": int(substeps), "clip": clip}
 
 
 def meets_target(figures: dict) -> bool:

@@ -1,4 +1,4 @@
-"""ROS 2 node "planner": serves minimum-fuel approach trajectories (thin wrapper over tsr_planner.ocp).
+"""ROS 2 node "planner": serves minimum-fuel approach trajectories (thin wrapper over tsr_planner.planner).
 
 Services (std_srvs/Trigger):
   topics.PLAN_SERVICE    plan from the scenario's initial state (cold start)
@@ -29,7 +29,8 @@ from tsr_msgs_py import topics, views
 from tsr_plant import scenario
 from tsr_plant.model import ModelError
 
-from .ocp import DEFAULT_TF_S, Planner, PlannerConfig, PlannerConfigError, PlanResult
+from .planner import Planner, PlanResult
+from .problem import DEFAULT_TF_S, PlannerConfig, PlannerConfigError
 
 STATUS_NAME = "tsr_planner"
 
@@ -52,6 +53,8 @@ _D = PlannerConfig()
 PARAMETERS = [
     _other("scenario", "chapter", "scenario of the boundary conditions (only 'chapter', section 5.3)"),
     _other("model", _D.model, "model variant: coupled | chapter | rod"),
+    _other("cost", _D.cost, "objective: energy (int 1/2 sum F^2 dt, the chapter's eq. 5.31) | fuel (int sum |F| dt, "
+           "propellant; |F| smoothed over fuel_smoothing_N)"),
     _other("initial_deviation", False, "plan service starts from the chapter's deviated state (l0+0.1 m, th0+5 deg)"),
     _float("deploy_accel_min", _D.deploy_accel_min, -1.0, 1.0, "lower deploy acceleration bound [m/s^2]"),
     _float("deploy_accel_max", _D.deploy_accel_max, -1.0, 1.0, "upper deploy acceleration bound [m/s^2]"),
@@ -71,7 +74,7 @@ PARAMETERS = [
            "collocation point; -1 (any negative value): no tension constraint"),
     _float("trajectory_dt_s", 1.0, 0.0, 60.0, "resampling step of the published trajectory [s] (0: nodes)"),
 ]
-_CONFIG_KEYS = ("model", "deploy_accel_min", "deploy_accel_max", "thrust_max", "free_tf", "tf_s", "time_weight",
+_CONFIG_KEYS = ("model", "cost", "deploy_accel_min", "deploy_accel_max", "thrust_max", "free_tf", "tf_s", "time_weight",
                 "deploy_reg_weight", "mesh_intervals", "mesh_degree", "degree_max", "mesh_tolerance",
                 "max_refinements", "max_wall_time_s")
 
@@ -195,7 +198,8 @@ class PlannerNode(Node):
             return f"no state received on {topics.STATE} yet"
         state = self._state
         last = self._last
-        if last is not None and last.config.model == cfg.model and last.config.free_tf == cfg.free_tf:
+        if (last is not None and last.config.model == cfg.model and last.config.free_tf == cfg.free_tf
+                and last.config.cost == cfg.cost):
             t_offset = state.t - self._last_start_time
             if not cfg.free_tf and last.tf - t_offset <= 1.0:
                 return (f"state time {state.t:.3f} s is at or past the planned capture time "
@@ -220,9 +224,10 @@ class PlannerNode(Node):
                 text = "success" + (f" ({result.reason})" if result.reason else "")
                 self._publish_status(level, text, summary, request, start)
                 response.success = True
-                response.message = (f"{request}: cost {result.cost:.6g} N^2 s, tf {result.tf:.1f} s, "
-                                    f"{result.iterations} IPOPT iterations, {result.mesh.n_intervals} intervals, "
-                                    f"error {result.error_estimate:.2g}, {result.solve_time_s:.3f} s")
+                unit = "N^2 s" if result.cost_kind == "energy" else "N s"
+                response.message = (f"{request}: {result.cost_kind} cost {result.cost:.6g} {unit}, tf "
+                                    f"{result.tf:.1f} s, {result.iterations} IPOPT iterations, "
+                                    f"{result.mesh.n_intervals} intervals, error {result.error_estimate:.2g}, {result.solve_time_s:.3f} s")
                 return response
         if result is not None:
             reason = result.reason
@@ -237,7 +242,7 @@ class PlannerNode(Node):
     def _publish_status(self, level, message, summary: dict, request: str, start: float):
         values = {k: summary.get(k) for k in ("status", "reason", "cost", "tf", "solve_time_s", "iterations",
                                               "mesh_intervals", "mesh_nodes", "error_estimate", "model",
-                                              "ipopt_status", "mesh_converged")}
+                                              "ipopt_status", "mesh_converged", "cost_kind", "fuel_Ns")}
         values = {k: ("" if v is None else v) for k, v in values.items()}
         values["request"] = request
         values["start_time"] = start

@@ -86,7 +86,7 @@ class PlannerConfig:
     # objective: "energy" = int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt (the chapter's eq. 5.31, default);
     # "fuel" = int (|F_Bx| + |F_Bz| + |F_M|) dt, |F| smoothed as sqrt(F^2 + delta^2) - delta, delta = fuel_smoothing_N
     cost: str = "energy"
-    fuel_smoothing_N: float = 1e-4
+    fuel_smoothing_N: float = 1.5e-3  # 1 % of thrust_max: smaller deltas stall IPOPT on the TSR (docs/planner.md)
     params: tsr_model.Params = tsr_model.Params()
     x0: tuple | None = None  # None: scenario.initial_state()
     xf: tuple | None = None  # None: scenario.final_state()
