@@ -1,15 +1,18 @@
-"""Planner benchmark: one JSON line per (model, case).
+"""Planner benchmark: one JSON line per (model, settings, case). `make bench` runs it.
 
-Cases, chapter scenario (tf 230 s, default PlannerConfig):
-  cold_first   the first plan in the process: includes building every NLP of the refinement sequence
-  cold         plan from the kinematic initial guess, refinement included, NLPs already built (what a
-               long-running planner node sees): median over --runs
-  warm_replan  replan from the plan's state at t = 20 s perturbed by 0.1 m in l and 0.01 deg in theta
-               (a tracking error), primal-dual warm start on the cut mesh: median over --runs
-  warm_replan_large  same with 0.5 m, 0.01 m/s and 0.2 deg (may need a refinement step)
-Targets (2-core machine): cold <= 1.0 s, warm replan <= 0.2 s.
+Chapter scenario, tf 230 s. settings "fast" = PlannerConfig() (mesh reuse, refinement bound push 1e-4), "reference"
+= PlannerConfig.reference() (the behaviour before the speed options). Cases:
+  first_in_process  the first plan of a fresh Python process (NLP construction included; imports excluded):
+                    one subprocess per run
+  cold              plan from the kinematic guess, NLPs already built (a long-running planner node)
+  warm_replan       replan from the plan's state at t = 20 s perturbed by 0.1 m in l and 0.01 deg in theta
+  warm_replan_large same with 0.5 m, 0.01 m/s and 0.2 deg
+Each line: wall time median / min / max over --runs, CPU time (process) median, IPOPT iterations, mesh solves and
+nodes, J (cost), and for cold plans the open-loop accuracy (accuracy.resimulate: 0.1 s hold, C miss, phi excess).
+Wall times on the shared 2-core machine vary by 2x and more with the other jobs: compare ratios within one run.
+Targets: cold <= 0.2 s, warm replan <= 0.05 s, first in process <= 0.5 s.
 
-    python bench/bench_planner.py [--runs 5] [--models coupled,chapter,rod]
+    python bench/bench_planner.py [--runs 5] [--models coupled,chapter,rod] [--settings fast,reference]
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ import json
 import math
 import os
 import statistics
+import subprocess
 import sys
 import time
 
@@ -29,76 +33,120 @@ for pkg in ("tsr_msgs_py", "tsr_plant", "tsr_planner"):  # run from a source che
 
 import numpy as np  # noqa: E402
 
-from tsr_planner import ocp  # noqa: E402
+from tsr_planner import accuracy, ocp  # noqa: E402
 
-TARGETS_S = {"cold": 1.0, "warm_replan": 0.2}
+TARGETS_S = {"cold": 0.2, "warm_replan": 0.05, "first_in_process": 0.5}
+
+_FIRST = """
+import json, sys, time
+sys.path[:0] = {paths!r}
+from tsr_planner import ocp
+cfg = ocp.PlannerConfig.reference(model={model!r}) if {reference!r} else ocp.PlannerConfig(model={model!r})
+w, c = time.perf_counter(), time.process_time()
+res = ocp.Planner(cfg).plan()
+print(json.dumps({{"wall": time.perf_counter() - w, "cpu": time.process_time() - c, "it": res.iterations,
+                  "nodes": res.mesh.n_collocation + 1, "solves": len(res.mesh_history), "cost": res.cost}}))
+"""
+
+
+def _config(model, settings):
+    return ocp.PlannerConfig.reference(model=model) if settings == "reference" else ocp.PlannerConfig(model=model)
 
 
 def _timed(fn):
-    t0 = time.perf_counter()
+    w, c = time.perf_counter(), time.process_time()
     res = fn()
-    return time.perf_counter() - t0, res
+    return time.perf_counter() - w, time.process_time() - c, res
 
 
-def _line(model, case, times, res, **extra):
-    out = {"bench": "planner", "model": model, "case": case, "runs": len(times),
-           "median_s": round(statistics.median(times), 4), "min_s": round(min(times), 4),
-           "max_s": round(max(times), 4), "status": res.status, "iterations": res.iterations,
-           "mesh_solves": len(res.mesh_history), "mesh_nodes": res.mesh.n_collocation + 1 if res.mesh else 0,
-           "mesh_intervals": res.mesh.n_intervals if res.mesh else 0,
-           "error_estimate": res.error_estimate, "cost": res.cost, "tf": res.tf}
-    if case in TARGETS_S:
-        out["target_s"] = TARGETS_S[case]
-        out["meets_target"] = out["median_s"] <= TARGETS_S[case]
-    out.update(extra)
+def _emit(out):
     print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}),
           flush=True)
 
 
-def bench_model(model: str, runs: int) -> None:
-    cfg = ocp.PlannerConfig(model=model)
-    ocp.SOLVER_CACHE.clear()
-    t, cold = _timed(lambda: ocp.Planner(cfg).plan())
-    _line(model, "cold_first", [t], cold)
-    times = []
+def _line(model, settings, case, walls, cpus, res, **extra):
+    out = {"bench": "planner", "model": model, "settings": settings, "case": case, "runs": len(walls),
+           "median_s": round(statistics.median(walls), 4), "min_s": round(min(walls), 4),
+           "max_s": round(max(walls), 4), "cpu_median_s": round(statistics.median(cpus), 4), "status": res.status,
+           "iterations": res.iterations, "mesh_solves": len(res.mesh_history),
+           "mesh_nodes": res.mesh.n_collocation + 1 if res.mesh else 0,
+           "nodes_per_solve": [h["nodes"] for h in res.mesh_history], "cost": res.cost, "tf": res.tf}
+    if case in TARGETS_S:
+        out["target_s"] = TARGETS_S[case]
+        out["meets_target"] = out["median_s"] <= TARGETS_S[case]
+    out.update(extra)
+    _emit(out)
+
+
+def bench_first_in_process(model, settings, runs):
+    paths = [p for p in sys.path if "src" in p]
+    code = _FIRST.format(paths=paths, model=model, reference=settings == "reference")
+    rows = []
     for _ in range(runs):
-        t, cold = _timed(lambda: ocp.Planner(cfg).plan())
-        times.append(t)
-    _line(model, "cold", times, cold)
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+        rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    walls, cpus = [r["wall"] for r in rows], [r["cpu"] for r in rows]
+    out = {"bench": "planner", "model": model, "settings": settings, "case": "first_in_process", "runs": runs,
+           "median_s": round(statistics.median(walls), 4), "min_s": round(min(walls), 4),
+           "max_s": round(max(walls), 4), "cpu_median_s": round(statistics.median(cpus), 4),
+           "iterations": rows[-1]["it"], "mesh_solves": rows[-1]["solves"], "mesh_nodes": rows[-1]["nodes"],
+           "cost": rows[-1]["cost"], "target_s": TARGETS_S["first_in_process"]}
+    out["meets_target"] = out["median_s"] <= out["target_s"]
+    _emit(out)
+
+
+def bench_model(model: str, settings: str, runs: int) -> None:
+    cfg = _config(model, settings)
+    bench_first_in_process(model, settings, runs)
+    ocp.Planner(cfg).plan()  # builds the NLPs (and remembers the mesh)
+    walls, cpus = [], []
+    for _ in range(runs):
+        w, c, cold = _timed(lambda: ocp.Planner(cfg).plan())
+        walls.append(w)
+        cpus.append(c)
+    fig = accuracy.resimulate(cold.solution, cfg) if cold.ok else {}
+    _line(model, settings, "cold", walls, cpus, cold, c_miss_m=fig.get("c_miss_m"),
+          phi_excess_deg=fig.get("phi_excess_deg"))
     if not cold.ok:
         return
     x20 = cold.solution.evaluate([20.0])[0][0]
     for case, dx in (("warm_replan", [0.1, 0.0, math.radians(0.01), 0, 0, 0]),
                      ("warm_replan_large", [0.5, 0.01, math.radians(0.2), 0, 0, 0])):
         x_new = x20 + np.array(dx)
-        t_first, res = _timed(lambda: ocp.Planner(cfg).replan(x_new, 20.0, cold))
-        times = []
+        w_first, _, res = _timed(lambda: ocp.Planner(cfg).replan(x_new, 20.0, cold))
+        walls, cpus = [], []
         for _ in range(runs):
-            t, res = _timed(lambda: ocp.Planner(cfg).replan(x_new, 20.0, cold))
-            times.append(t)
-        _line(model, case, times, res, first_s=round(t_first, 4), perturbation=dx)
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--models", default="coupled,chapter,rod")
-    args = ap.parse_args(argv)
-    for model in args.models.split(","):
-        bench_model(model.strip(), max(1, args.runs))
-    bench_tension_floor(max(1, args.runs))
-    return 0
+            w, c, res = _timed(lambda: ocp.Planner(cfg).replan(x_new, 20.0, cold))
+            walls.append(w)
+            cpus.append(c)
+        _line(model, settings, case, walls, cpus, res, first_s=round(w_first, 4), perturbation=dx)
 
 
 def bench_tension_floor(runs: int, floor_n: float = 0.01) -> None:
     """Cold solve of the coupled plan with the tether tension floor (NLPs already built)."""
     cfg = ocp.PlannerConfig(model="coupled", min_tether_tension_N=floor_n)
     ocp.Planner(cfg).plan()
-    times = []
+    walls, cpus = [], []
     for _ in range(runs):
-        t, res = _timed(lambda: ocp.Planner(cfg).plan())
-        times.append(t)
-    _line("coupled", "cold_tension_floor", times, res, min_tether_tension_N=floor_n)
+        w, c, res = _timed(lambda: ocp.Planner(cfg).plan())
+        walls.append(w)
+        cpus.append(c)
+    _line("coupled", "fast", "cold_tension_floor", walls, cpus, res, min_tether_tension_N=floor_n)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--models", default="coupled,chapter,rod")
+    ap.add_argument("--settings", default="fast,reference")
+    ap.add_argument("--no-tension", action="store_true", help="skip the tension-floor case")
+    args = ap.parse_args(argv)
+    for settings in args.settings.split(","):
+        for model in args.models.split(","):
+            bench_model(model.strip(), settings.strip(), max(1, args.runs))
+    if not args.no_tension:
+        bench_tension_floor(max(1, args.runs))
+    return 0
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import mesh_library
 from .errors import PlannerConfigError
 from .guesses import initial_guess, transfer_guess
 from .mesh import Mesh, refine_mesh, relative_error_scale
@@ -76,7 +77,9 @@ SOLVER_CACHE = _SolverCache()
 
 
 class _MeshMemory:
-    """Last accepted mesh of each cold-planned problem (PlannerConfig.problem_key), shared by the process."""
+    """Last accepted mesh of each cold-planned problem (PlannerConfig.problem_key), shared by the process; the
+    shipped meshes of the default plans (mesh_library) when the process has none yet. clear() forgets the process's
+    meshes only."""
 
     def __init__(self, size=32):
         self._items: collections.OrderedDict = collections.OrderedDict()
@@ -84,8 +87,10 @@ class _MeshMemory:
         self.size = size
 
     def get(self, key) -> Mesh | None:
+        """The last accepted mesh of this problem in the process, else the shipped one (mesh_library), or None."""
         with self._lock:
-            return self._items.get(key)
+            mesh = self._items.get(key)
+        return mesh if mesh is not None else mesh_library.lookup(key)
 
     def put(self, key, mesh: Mesh):
         with self._lock:

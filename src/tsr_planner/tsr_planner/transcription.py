@@ -6,7 +6,8 @@ with x = STATE_SCALE * x~, u = INPUT_SCALE * u~, tf = TF_SCALE * tf~; x~_Nc is t
 Constraints (scaled defects), one block of 6 per collocation point i of interval k:
     g_i = sum_j D_k[i, j] x~_j - c_i phi(x~_i, u~_i),   c_i = tf * fraction_k / 2,   phi = f(x, u; p) / STATE_SCALE
 Objective: (sum_i c_i w_i q(u_i) + time_weight * tf) / cost_scale, q = 1/2 (F_Bx^2 + F_Bz^2 + F_M^2)
-    + eps (l_ddot0 - ref)^2, with the LGR weights w_i.
+    + eps (l_ddot0 - ref)^2 (cost "energy") or sum_i sqrt(F_i^2 + delta^2) - delta + eps (...)^2 (cost "fuel",
+    `running_cost`), with the LGR weights w_i.
 Parameters: [model p (6), tf (fixed mode), time_weight, eps, ref, 1/cost_scale].
 Optional tether-tension path constraint (`tension=True`): nc more rows after the defects,
     g_{6 nc + i} = T(x_i, u_i; p) / TENSION_SCALE   at every collocation point i,
