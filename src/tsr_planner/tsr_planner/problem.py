@@ -192,7 +192,7 @@ class PlannerConfig:
             raise PlannerConfigError("mesh_tolerance, ipopt_tol, max_wall_time_s and cost_scale must be > 0")
         if self.max_refinements < 0 or self.max_iter < 1:
             raise PlannerConfigError("max_refinements must be >= 0 and max_iter >= 1")
-        if not 0 < self.fuel_smoothing_N <= 0.1 * self.thrust_max:
+        if self.fuel_smoothing_N <= 0 or (self.cost == "fuel" and self.fuel_smoothing_N > 0.1 * self.thrust_max):
             raise PlannerConfigError(f"fuel_smoothing_N={self.fuel_smoothing_N} N must be in (0, 0.1 thrust_max]")
         if self.tension_constrained and not planner_models.is_tsr(self.model):
             raise PlannerConfigError(f"the tension constraint needs a tsr_plant model, not {self.model!r}")
