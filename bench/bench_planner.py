@@ -7,6 +7,7 @@ Chapter scenario, tf 230 s. settings "fast" = PlannerConfig() (mesh reuse, refin
   cold              plan from the kinematic guess, NLPs already built (a long-running planner node)
   warm_replan       replan from the plan's state at t = 20 s perturbed by 0.1 m in l and 0.01 deg in theta
   warm_replan_large same with 0.5 m, 0.01 m/s and 0.2 deg
+  cold_paired       cold plans with fast and reference settings alternating: per-pair time ratios
 Each line: wall time median / min / max over --runs, CPU time (process) median, IPOPT iterations, mesh solves and
 nodes, J (cost), and for cold plans the open-loop accuracy (accuracy.resimulate: 0.1 s hold, C miss, phi excess).
 Wall times on the shared 2-core machine vary by 2x and more with the other jobs: compare ratios within one run.
@@ -122,6 +123,31 @@ def bench_model(model: str, settings: str, runs: int) -> None:
         _line(model, settings, case, walls, cpus, res, first_s=round(w_first, 4), perturbation=dx)
 
 
+def bench_paired(model: str, runs: int) -> None:
+    """Cold plans, fast and reference settings alternating (both NLP sets built), so that the load of other jobs
+    hits both alike: per-pair time ratios fast / reference."""
+    cfgs = {"fast": _config(model, "fast"), "reference": _config(model, "reference")}
+    for cfg in cfgs.values():
+        ocp.Planner(cfg).plan()
+    walls, cpus = {"fast": [], "reference": []}, {"fast": [], "reference": []}
+    for _ in range(runs):
+        for name, cfg in cfgs.items():
+            w, c, _ = _timed(lambda: ocp.Planner(cfg).plan())
+            walls[name].append(w)
+            cpus[name].append(c)
+    ratio_w = [f / r for f, r in zip(walls["fast"], walls["reference"])]
+    ratio_c = [f / r for f, r in zip(cpus["fast"], cpus["reference"])]
+    _emit({"bench": "planner", "model": model, "case": "cold_paired", "runs": runs,
+           "fast_median_s": round(statistics.median(walls["fast"]), 4),
+           "fast_min_max_s": [round(min(walls["fast"]), 4), round(max(walls["fast"]), 4)],
+           "reference_median_s": round(statistics.median(walls["reference"]), 4),
+           "reference_min_max_s": [round(min(walls["reference"]), 4), round(max(walls["reference"]), 4)],
+           "ratio_wall_median": round(statistics.median(ratio_w), 3),
+           "ratio_wall_min_max": [round(min(ratio_w), 3), round(max(ratio_w), 3)],
+           "ratio_cpu_median": round(statistics.median(ratio_c), 3),
+           "ratio_cpu_min_max": [round(min(ratio_c), 3), round(max(ratio_c), 3)]})
+
+
 def bench_tension_floor(runs: int, floor_n: float = 0.01) -> None:
     """Cold solve of the coupled plan with the tether tension floor (NLPs already built)."""
     cfg = ocp.PlannerConfig(model="coupled", min_tether_tension_N=floor_n)
@@ -144,6 +170,8 @@ def main(argv=None) -> int:
     for settings in args.settings.split(","):
         for model in args.models.split(","):
             bench_model(model.strip(), settings.strip(), max(1, args.runs))
+    for model in args.models.split(","):
+        bench_paired(model.strip(), max(1, args.runs))
     if not args.no_tension:
         bench_tension_floor(max(1, args.runs))
     return 0
