@@ -86,7 +86,7 @@ class PlannerConfig:
     # objective: "energy" = int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt (the chapter's eq. 5.31, default);
     # "fuel" = int (|F_Bx| + |F_Bz| + |F_M|) dt, |F| smoothed as sqrt(F^2 + delta^2) - delta, delta = fuel_smoothing_N
     cost: str = "energy"
-    fuel_smoothing_N: float = 1e-4
+    fuel_smoothing_N: float = 1.5e-3  # 1 % of thrust_max: smaller deltas stall IPOPT on the TSR (docs/planner.md)
     params: tsr_model.Params = tsr_model.Params()
     x0: tuple | None = None  # None: scenario.initial_state()
     xf: tuple | None = None  # None: scenario.final_state()
@@ -192,7 +192,7 @@ class PlannerConfig:
             raise PlannerConfigError("mesh_tolerance, ipopt_tol, max_wall_time_s and cost_scale must be > 0")
         if self.max_refinements < 0 or self.max_iter < 1:
             raise PlannerConfigError("max_refinements must be >= 0 and max_iter >= 1")
-        if not 0 < self.fuel_smoothing_N <= 0.1 * self.thrust_max:
+        if self.fuel_smoothing_N <= 0 or (self.cost == "fuel" and self.fuel_smoothing_N > 0.1 * self.thrust_max):
             raise PlannerConfigError(f"fuel_smoothing_N={self.fuel_smoothing_N} N must be in (0, 0.1 thrust_max]")
         if self.tension_constrained and not planner_models.is_tsr(self.model):
             raise PlannerConfigError(f"the tension constraint needs a tsr_plant model, not {self.model!r}")
