@@ -172,3 +172,136 @@ def test_slack_tether_is_reported(ros_context):
     last = diagnostic_values([s for s in log["diag"] if s.name == "tsr_plant"][-1])
     assert float(last["min_tether_tension_N"]) < 0 and last["slack_steps"] == "10"
     ex.shutdown()
+
+
+# --- sensors and the beads truth plant in the node ------------------------------------------------
+def run_with_truth(ctx, overrides, end=3.0, controller=pd_controller, visual=False):
+    """Lockstep run; returns (plant node, measured [t, x], truth [t, x], deployer [t, l0, l0_dot, T_P],
+    markers, status and diagnostics)."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import Marker
+
+    plant, ex, log, _ = make_graph(ctx, controller, [Parameter("end_time_s", value=end), *overrides])
+    if visual:
+        plant.set_parameters([Parameter("publish_visualization", value=True)])
+    probe = rclpy.create_node("probe", context=ctx)
+    got = {"truth": [], "deployer": [], "markers": []}
+    probe.create_subscription(JointState, topics.TRUTH_STATE, lambda m: got["truth"].append(
+        np.concatenate([[State.from_msg(m).t], State.from_msg(m).x])), topics.STATE_QOS)
+    probe.create_subscription(JointState, topics.DEPLOYER_STATE, lambda m: got["deployer"].append(
+        [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, m.position[0], m.velocity[0], m.effort[0]]),
+        topics.STATE_QOS)
+    probe.create_subscription(Marker, topics.TETHER_MARKER, lambda m: got["markers"].append(m), topics.VIS_QOS)
+    ex.add_node(probe)
+    assert spin_until(ex, lambda: plant.count_subscribers(topics.TRUTH_STATE) >= 1
+                      and plant.count_subscribers(topics.DEPLOYER_STATE) >= 1)
+    plant.start()
+    assert spin_until(ex, lambda: plant.done, 120)
+    n = plant.plant.k + 1
+    spin_until(ex, lambda: len(log["states"]) >= n and len(got["truth"]) >= n and len(got["deployer"]) >= n, 5)
+    ex.shutdown()
+    return plant, np.array(log["states"]), np.array(got["truth"]), np.array(got["deployer"]), got["markers"], log
+
+
+def test_ideal_sensor_measures_the_truth_bit_for_bit(ros_context):
+    plant, meas, truth, dep, _, _ = run_with_truth(ros_context, [])
+    assert meas.shape == truth.shape == (31, 7)
+    assert np.array_equal(meas, truth)
+    np.testing.assert_allclose(dep[:, 1:3], truth[:, [1, 2]])  # straight tether: paid out = |PC|
+
+
+def test_sensor_noise_is_seeded_and_latency_delays_by_whole_periods(ros_context):
+    import rclpy
+
+    noise = [0.01, 0.001, 1e-4, 1e-5, 1e-4, 1e-5]
+    runs = []
+    for seed in (7, 7, 8):
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        try:
+            runs.append(run_with_truth(ctx, [Parameter("sensor_noise_std", value=noise),
+                                             Parameter("sensor_seed", value=seed)], end=2.0)[1:3])
+        finally:
+            rclpy.try_shutdown(context=ctx)
+    (m_a, t_a), (m_b, t_b), (m_c, _) = runs
+    assert np.array_equal(m_a, m_b) and np.array_equal(t_a, t_b)  # same seed: bit-identical
+    assert not np.array_equal(m_a[:, 1:], m_c[:, 1:])  # another seed: other noise
+    err = m_a[:, 1:] - t_a[:, 1:]
+    assert np.all(np.abs(err[:, 0]) > 0) and np.std(err[:, 0]) == pytest.approx(0.01, rel=0.35)
+
+    k = 3
+    plant, meas, truth, _, _, _ = run_with_truth(ros_context, [Parameter("sensor_latency_periods", value=k),
+                                                               Parameter("sensor_bias", value=[0.5] + [0.0] * 5)])
+    np.testing.assert_array_equal(meas[:, 0], truth[:, 0])  # stamped with the plant time
+    np.testing.assert_array_equal(meas[k:, 2:], truth[:-k, 2:])  # exactly k periods late
+    np.testing.assert_array_equal(meas[k:, 1], truth[:-k, 1] + 0.5)  # plus the bias
+    assert np.all(meas[:k, 2:] == truth[0, 2:])  # before k samples exist: the initial state
+
+
+def test_beads_plant_in_the_node_reports_tether_and_draws_every_bead(ros_context):
+    overrides = [Parameter("model_variant", value="beads"), Parameter("initial_length_m", value=300.0),
+                 Parameter("initial_deploy_rate_mps", value=1.0), Parameter("n_beads", value=6),
+                 Parameter("tether_reference_length_m", value=300.0), Parameter("diagnostics_period_s", value=0.5)]
+    plant, meas, truth, dep, markers, log = run_with_truth(ros_context, overrides, end=4.0, visual=True)
+    assert plant.plant.beads is not None and plant.plant.beads.k == 6
+    assert np.array_equal(meas, truth) and len(dep) == len(truth)
+    # the deployer's own length and rate: paid out 300 m + 1 m/s; |PC| is the measured l
+    assert dep[0, 1] == pytest.approx(300.0) and dep[-1, 2] > 0
+    last = plant.plant.tether_state()
+    assert dep[-1, 1] == pytest.approx(last["paid_out_length_m"])
+    assert truth[-1, 1] == pytest.approx(last["chord_length_m"])
+    diag = diagnostic_values([s for s in log["diag"] if s.name == "tsr_plant"][-1])
+    for key in ("tension_C_N", "tension_P_N", "slack", "max_bow_m", "paid_out_length_m", "n_beads_active"):
+        assert key in diag
+    assert diag["n_beads_active"] == "6"
+    assert markers and len(markers[-1].points) == 6 + 3  # P, 6 beads, C, B
+
+
+@pytest.mark.parametrize("name, value, reason", [
+    ("tether_EA_N", 0.0, "EA_N"), ("tether_EA_N", -1.0, ""), ("tether_damping_s", -0.1, ""),
+    ("n_beads", 0, ""), ("n_beads", 5000, ""), ("sensor_noise_std", [0.1, -0.1, 0.0, 0.0, 0.0, 0.0], "noise_std must be >= 0"),
+    ("sensor_bias", [0.0, 0.0], "needs 6 values"),
+])
+def test_bad_tether_and_sensor_parameters_are_refused(ros_context, name, value, reason):
+    from tsr_plant.plant_node import PlantNode
+
+    plant = PlantNode(context=ros_context, parameter_overrides=[Parameter("autostart", value=False)])
+    result = plant.set_parameters([Parameter(name, value=value)])[0]
+    assert not result.successful and reason in result.reason and result.reason
+    plant.destroy_node()
+
+
+def test_beads_nan_integration_reports_diverged_without_traceback(ros_context):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    def controller(state):
+        if state.t >= 0.45:  # a numerical failure inside the integration
+            plant.plant.beads.v_c[:] = math.nan
+        return Command(state.t, [-0.02, 0.0, 0.0, 0.0]).to_msg()
+
+    plant, ex, log, _ = make_graph(ros_context, controller, [Parameter("model_variant", value="beads"),
+                                                             Parameter("end_time_s", value=2.0)])
+    status = []
+    probe = rclpy.create_node("status_probe", context=ros_context)
+    probe.create_subscription(DiagnosticArray, topics.PLANT_STATUS, lambda m: status.extend(m.status),
+                              topics.STATUS_QOS)
+    ex.add_node(probe)
+    plant.start()
+    assert spin_until(ex, lambda: plant.done, 30)
+    assert spin_until(ex, lambda: any("diverged" in s.message for s in status), 5)
+    msg = [s for s in status if "diverged" in s.message][-1].message
+    assert "diverged at t=0.500" in msg and "Traceback" not in msg
+    assert plant.plant.k == 5  # stopped stepping
+    ex.shutdown()
+
+
+@pytest.fixture(autouse=True)
+def _collect_nodes_of_earlier_tests():
+    """Nodes of earlier tests live until the cyclic GC runs; a live one would hand its latched status to a
+    later test's late subscriber. Collect them before each test (deterministic, whatever the allocations)."""
+    import gc
+
+    gc.collect()
+    yield

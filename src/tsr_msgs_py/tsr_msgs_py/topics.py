@@ -45,3 +45,9 @@ TOPIC_TYPES = {
     CLOCK: ("rosgraph_msgs/msg/Clock", CLOCK_QOS),
     DIAGNOSTICS: ("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_QOS),
 }
+
+# Truth plant and sensors (tsr_plant.sensors, tsr_plant.beads): /tsr/state is a measurement.
+TRUTH_STATE = "/tsr/truth/state"  # sensor_msgs/JointState, layout as STATE: the plant's true state
+DEPLOYER_STATE = "/tsr/deployer/state"  # sensor_msgs/JointState, joint "l0": paid-out length, rate, tension at P
+TOPIC_TYPES[TRUTH_STATE] = ("sensor_msgs/msg/JointState", STATE_QOS)
+TOPIC_TYPES[DEPLOYER_STATE] = ("sensor_msgs/msg/JointState", STATE_QOS)

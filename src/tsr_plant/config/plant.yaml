@@ -2,7 +2,7 @@
 #   ros2 run tsr_plant plant_node --ros-args --params-file <prefix>/share/tsr_plant/config/plant.yaml
 /**:
   ros__parameters:
-    model_variant: coupled        # coupled | chapter | rod
+    model_variant: coupled        # coupled | chapter | rod | beads (lumped-mass string tether)
     m_B: 2.0                      # robot mass [kg]
     I_B: 0.1                      # robot inertia about y_B [kg m^2]
     mu: 0.0045                    # tether line density [kg/m]
@@ -29,3 +29,14 @@
     thrust_max: 0.2
     publish_visualization: true
     diagnostics_period_s: 1.0
+    # lumped-mass tether (model_variant: beads), docs/truth_plant.md
+    tether_EA_N: 312500.0         # E A of a Kevlar line of 4.5 g/m (E = 100 GPa, rho = 1440 kg/m^3) [N]
+    tether_damping_s: 0.01        # Kelvin-Voigt alpha: N_D = alpha EA eps_dot [s]
+    n_beads: 20                   # beads on the reference length
+    tether_reference_length_m: 1414.2   # nominal segment = reference / (n_beads + 1)
+    tether_substeps: 40           # IMEX steps per control period
+    # sensors (any variant): /tsr/state is a measurement; truth on /tsr/truth/state
+    sensor_noise_std: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # l, l_dot, theta, theta_dot, phi, phi_dot (SI)
+    sensor_bias: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    sensor_latency_periods: 0     # whole control periods
+    sensor_seed: 0

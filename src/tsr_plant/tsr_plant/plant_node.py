@@ -18,12 +18,15 @@ from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, V
                                stamp_to_nanoseconds)
 
 from . import model, scenario
+from .beads import TetherConfig
 from .integrator import INTEGRATORS
-from .plant_core import TIMING_MODES, Plant, PlantConfig
+from .plant_core import PLANT_VARIANTS, TIMING_MODES, Plant, PlantConfig
+from .sensors import MAX_LATENCY_PERIODS, Sensor, SensorConfig
 
 _P = model.Params()
 PARAMS = [
-    ParamSpec("model_variant", "coupled", "dynamics model the plant integrates", choices=model.VARIANTS),
+    ParamSpec("model_variant", "coupled", "dynamics model the plant integrates (beads: lumped-mass string tether)",
+              choices=PLANT_VARIANTS),
     ParamSpec("m_B", _P.m_B, "robot mass [kg]", (1e-3, 1e4)),
     ParamSpec("I_B", _P.I_B, "robot moment of inertia about y_B [kg m^2]", (1e-6, 1e4)),
     ParamSpec("mu", _P.mu, "tether line density [kg/m]", (0.0, 1.0)),
@@ -57,6 +60,38 @@ PARAMS = [
     ParamSpec("publish_visualization", True, "publish robot pose and tether marker for Foxglove / RViz"),
     ParamSpec("diagnostics_period_s", 1.0, "simulated time between periodic diagnostics [s]", (1e-3, 1e6)),
 ]
+_T = TetherConfig()
+# lumped-mass tether (model_variant: beads); docs/truth_plant.md
+PARAMS += [
+    ParamSpec("tether_EA_N", _T.EA_N, "beads: axial stiffness E A of the line, > 0 (Kevlar 4.5 g/m: 3.125e5) [N]",
+              (0.0, 1e10)),
+    ParamSpec("tether_damping_s", _T.alpha_s, "beads: Kelvin-Voigt damping alpha, N_D = alpha EA eps_dot [s]",
+              (0.0, 10.0)),
+    ParamSpec("n_beads", _T.n_beads, "beads: number of beads on the reference length", (1, 200)),
+    ParamSpec("tether_reference_length_m", _T.reference_length_m,
+              "beads: length carrying n_beads beads; nominal segment = reference / (n_beads + 1) [m]", (1e-3, 1e7)),
+    ParamSpec("tether_substeps", _T.substeps, "beads: integration steps per control period", (1, 10000)),
+]
+# sensors between plant and controller (any variant): /tsr/state is a measurement, /tsr/truth/state the truth
+PARAMS += [
+    ParamSpec("sensor_noise_std", [0.0] * 6, "1-sigma white noise on [l, l_dot, theta, theta_dot, phi, phi_dot] "
+              "(m, m/s, rad, rad/s, rad, rad/s), >= 0"),
+    ParamSpec("sensor_bias", [0.0] * 6, "constant bias on [l, l_dot, theta, theta_dot, phi, phi_dot]"),
+    ParamSpec("sensor_latency_periods", 0, "measurement latency in whole control periods",
+              (0, MAX_LATENCY_PERIODS)),
+    ParamSpec("sensor_seed", 0, "seed of the sensor noise (PCG64): same seed, same noise", (0, 2**31 - 1)),
+]
+
+
+def tether_config_from_values(v: dict) -> TetherConfig:
+    return TetherConfig(EA_N=v["tether_EA_N"], alpha_s=v["tether_damping_s"], n_beads=v["n_beads"],
+                        reference_length_m=v["tether_reference_length_m"], substeps=v["tether_substeps"])
+
+
+def sensor_config_from_values(v: dict) -> SensorConfig:
+    """Validated sensor model from parameter values; raises ModelError with the reason."""
+    return SensorConfig(noise_std=tuple(v["sensor_noise_std"]), bias=tuple(v["sensor_bias"]),
+                        latency_periods=v["sensor_latency_periods"], seed=v["sensor_seed"])
 
 
 def config_from_values(v: dict) -> PlantConfig:
@@ -72,10 +107,12 @@ def config_from_values(v: dict) -> PlantConfig:
         x0[0] += v["deviation_length_m"]
         x0[2] += math.radians(v["deviation_angle_deg"])
     limits = scenario.InputLimits(v["deploy_accel_min"], v["deploy_accel_max"], v["thrust_max"])
+    sensor_config_from_values(v)  # validate the sensor parameters with the rest
     return PlantConfig(variant=v["model_variant"], params=params, control_period_s=v["control_period_s"],
                        substeps=int(v["substeps"]), integrator=v["integrator"], limits=limits,
                        initial_state=tuple(x0), end_time_s=v["end_time_s"], timing_mode=v["timing_mode"],
-                       real_time_factor=v["real_time_factor"], lockstep_timeout_s=v["lockstep_timeout_s"])
+                       real_time_factor=v["real_time_factor"], lockstep_timeout_s=v["lockstep_timeout_s"],
+                       tether=tether_config_from_values(v))
 
 
 class PlantNode(Node):
@@ -87,6 +124,7 @@ class PlantNode(Node):
         self.config = config_from_values(self._values)  # defaults and overrides must be valid
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.plant = Plant(self.config)
+        self.sensor = Sensor(sensor_config_from_values(self._values))
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseStamped
@@ -97,6 +135,10 @@ class PlantNode(Node):
 
         self._ClockMsg, self._PoseStamped, self._Marker = ClockMsg, PoseStamped, Marker
         self.state_pub = self.create_publisher(JointState, topics.STATE, topics.STATE_QOS)
+        self.truth_pub = self.create_publisher(JointState, topics.TRUTH_STATE, topics.STATE_QOS)
+        self.deployer_pub = self.create_publisher(JointState, topics.DEPLOYER_STATE, topics.STATE_QOS)
+        self._JointState = JointState
+        self.measured = self.plant.x.copy()  # last measurement published on /tsr/state
         self.applied_pub = self.create_publisher(JointState, topics.APPLIED_COMMAND, topics.COMMAND_QOS)
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.CLOCK_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.DIAGNOSTICS_QOS)
@@ -139,6 +181,7 @@ class PlantNode(Node):
         self.config = config_from_values(proposed)
         if not self.running:
             self.plant = Plant(self.config)
+            self.sensor = Sensor(sensor_config_from_values(proposed))
         return SetParametersResult(successful=True)
 
     # --- run control ----------------------------------------------------------------------------
@@ -219,7 +262,15 @@ class PlantNode(Node):
         self.applied_pub.publish(Command(self.plant.t - self.config.control_period_s, applied).to_msg())
         if mask.any():
             self.last_error = f"input saturated on {[n for n, m in zip(model.INPUT_NAMES, mask) if m]}"
-        if self.plant.slack_steps == 1 and self.plant.tension < 0:
+        if self.plant.beads is not None:
+            if self.plant.slack_steps == 1 and np.any(self.plant.beads.tension_min <= 0):
+                rep = self.plant.tether_state()
+                reason = (f"tether slack at t={self.plant.t:.1f} s: {rep['slack_segments']} of "
+                          f"{rep['n_beads_active'] + 1} segments without tension, bow {rep['max_bow_m']:.2f} m, "
+                          f"|PC| {rep['chord_length_m']:.2f} m vs paid out {rep['paid_out_length_m']:.2f} m")
+                self.get_logger().warning(reason)
+                self._publish_diagnostics(DIAG_WARN, reason)
+        elif self.plant.slack_steps == 1 and self.plant.tension < 0:
             reason = (f"tether tension {self.plant.tension:.4f} N < 0 at t={self.plant.t:.1f} s: the straight "
                       "tether would have to push (slack)")
             self.get_logger().warning(reason)
@@ -237,7 +288,10 @@ class PlantNode(Node):
         clock = self._ClockMsg()
         clock.clock = seconds_to_stamp(t)
         self.clock_pub.publish(clock)
-        self.state_pub.publish(State(t, plant.x).to_msg())
+        self.measured = self.sensor.measure(plant.x)
+        self.state_pub.publish(State(t, self.measured).to_msg())
+        self.truth_pub.publish(State(t, plant.x).to_msg())
+        self._publish_deployer(t)
         if self._values["publish_visualization"]:
             self._publish_visualization(t, plant.x)
         period_ns = int(round(self._values["diagnostics_period_s"] * 1e9))
@@ -263,7 +317,9 @@ class PlantNode(Node):
         marker.scale.x = 2.0
         marker.color.r, marker.color.g, marker.color.b, marker.color.a = 0.9, 0.6, 0.1, 1.0
         marker.pose.orientation.w = 1.0
-        marker.points = [Point(), Point(x=float(c[0]), z=float(c[1])), Point(x=float(b[0]), z=float(b[1]))]
+        # P, every bead (beads plant), C, B: Foxglove draws the real line
+        marker.points = [Point(x=float(px), z=float(pz)) for px, pz in self.plant.tether_points()]
+        marker.points.append(Point(x=float(b[0]), z=float(b[1])))
         self.marker_pub.publish(marker)
 
     def _publish_diagnostics(self, level: int, message: str) -> None:
@@ -276,13 +332,46 @@ class PlantNode(Node):
             values[f"saturated_steps_{name}"] = int(n)
         values.update(tether_tension_N=plant.tension, min_tether_tension_N=plant.min_tension,
                       slack_steps=int(plant.slack_steps))
+        values.update(self._tether_values())
+        if not self.sensor.config.ideal:
+            values.update(sensor_latency_periods=self.sensor.config.latency_periods,
+                          sensor_noise_std=list(self.sensor.config.noise_std), sensor_bias=list(self.sensor.config.bias))
         status = make_diagnostic_status("tsr_plant", level, message, values)
         self.diag_pub.publish(make_diagnostic_array(plant.t, [status]))
 
     def _publish_status(self, level: int, message: str) -> None:
         values = {"sim_time_s": self.plant.t, "state": self.plant.x.tolist(), "done": self.done}
+        if self.plant.beads is not None:
+            values.update(self._tether_values())
         self.status_pub.publish(make_diagnostic_array(self.plant.t, [make_diagnostic_status(
             "tsr_plant/run", level, message, values)]))
+
+
+    def _tether_values(self) -> dict:
+        """Tether report for diagnostics/status: tension at C and P, slack, bow, paid-out vs |PC|."""
+        rep = self.plant.tether_state()
+        keys = ("tension_C_N", "tension_P_N", "slack", "max_bow_m", "paid_out_length_m", "paid_out_rate_mps",
+                "chord_length_m")
+        out = {k: rep[k] for k in keys}
+        if self.plant.beads is not None:
+            out.update(n_beads_active=rep["n_beads_active"], slack_segments=rep["slack_segments"],
+                       max_strain=rep["max_strain"], tether_mass_kg=rep["tether_mass_kg"])
+        return out
+
+    def _publish_deployer(self, t: float) -> None:
+        """The deployer's own measurement: joint l0, position = paid-out length, velocity = rate,
+        effort = line tension at the reel."""
+        plant = self.plant
+        msg = self._JointState()
+        msg.header.stamp = seconds_to_stamp(t)
+        msg.header.frame_id = "orbital"
+        msg.name = ["l0"]
+        if plant.beads is not None:
+            b = plant.beads
+            msg.position, msg.velocity, msg.effort = [b.paid_out_length], [b.l0_dot], [float(b.tension[0])]
+        else:
+            msg.position, msg.velocity, msg.effort = [float(plant.x[0])], [float(plant.x[1])], [float(plant.tension)]
+        self.deployer_pub.publish(msg)
 
 
 def main(argv=None) -> int:
