@@ -125,6 +125,7 @@ class PlantNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.plant = Plant(self.config)
         self.sensor = Sensor(sensor_config_from_values(self._values))
+        self._ideal_sensor = self.sensor.config.ideal  # measurement = truth, bit for bit: skip the model
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseStamped
@@ -182,6 +183,7 @@ class PlantNode(Node):
         if not self.running:
             self.plant = Plant(self.config)
             self.sensor = Sensor(sensor_config_from_values(proposed))
+            self._ideal_sensor = self.sensor.config.ideal
         return SetParametersResult(successful=True)
 
     # --- run control ----------------------------------------------------------------------------
@@ -288,10 +290,13 @@ class PlantNode(Node):
         clock = self._ClockMsg()
         clock.clock = seconds_to_stamp(t)
         self.clock_pub.publish(clock)
-        self.measured = self.sensor.measure(plant.x)
+        self.measured = plant.x if self._ideal_sensor else self.sensor.measure(plant.x)
         self.state_pub.publish(State(t, self.measured).to_msg())
-        self.truth_pub.publish(State(t, plant.x).to_msg())
-        self._publish_deployer(t)
+        # truth and deployer streams cost a publish each: only when someone listens (the recorder does)
+        if self.truth_pub.get_subscription_count():
+            self.truth_pub.publish(State(t, plant.x).to_msg())
+        if self.deployer_pub.get_subscription_count():
+            self._publish_deployer(t)
         if self._values["publish_visualization"]:
             self._publish_visualization(t, plant.x)
         period_ns = int(round(self._values["diagnostics_period_s"] * 1e9))
