@@ -55,6 +55,11 @@ TOPIC_TYPES = {
     DIAGNOSTICS: ("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_QOS),
 }
 
+# Truth plant and sensors (tsr_plant.sensors, tsr_plant.beads): /tsr/state is a measurement.
+TRUTH_STATE = "/tsr/truth/state"  # sensor_msgs/JointState, layout as STATE: the plant's true state
+DEPLOYER_STATE = "/tsr/deployer/state"  # sensor_msgs/JointState, joint "l0": paid-out length, rate, tension at P
+TOPIC_TYPES[TRUTH_STATE] = ("sensor_msgs/msg/JointState", STATE_QOS)
+TOPIC_TYPES[DEPLOYER_STATE] = ("sensor_msgs/msg/JointState", STATE_QOS)
 # Topics stamped on the control grid t_k = k * period (one message per step): the recorder counts gaps,
 # duplicates and backward steps in their stamps (recorder_stats.grid_gaps).
-GRID_TOPICS = (STATE, COMMAND, APPLIED_COMMAND, CLOCK)
+GRID_TOPICS = (STATE, COMMAND, APPLIED_COMMAND, CLOCK, TRUTH_STATE, DEPLOYER_STATE)
