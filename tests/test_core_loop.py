@@ -1,8 +1,13 @@
 """The fast core loop (no ROS) against the ROS lockstep SIL, and its pure building blocks."""
 import math
+import os
+import tempfile
 
 import numpy as np
 import pytest
+
+# one plan cache per test session (subprocesses inherit it), not the user's ~/.cache
+os.environ.setdefault("TSR_PLAN_CACHE", tempfile.mkdtemp(prefix="tsr_plan_cache_"))
 
 from reference_trajectory import simulated_reference
 from tsr_controller import core_loop, sil
@@ -172,3 +177,30 @@ def test_core_loop_gives_the_ros_sil_state_stream_bit_for_bit(ros_run, saved_pla
     assert out["max_error_theta"] == summary["max_error_theta"]
     assert out["min_tension_N"] == summary["min_tether_tension_N"]
     assert out["slack_percent"] == summary["slack_percent"]
+
+
+def test_a_campaign_with_every_dispersion_fixed_at_nominal_reproduces_tsr_sil_deviation(ros_run, saved_plan):
+    from tsr_controller import campaign
+    from tsr_msgs_py.views import Trajectory
+
+    args, summary, _states, _applied = ros_run
+    nominal = {"l0": 1.0, "l_dot0": 10.0, "theta0": 0.0, "theta_dot0": 0.0, "phi0": 0.0, "phi_dot0": 0.0,
+               "m_B": 2.0, "I_B": 0.1, "mu": 0.0045, "d": 0.3, "thrust_scale_F_Bx": 1.0, "thrust_scale_F_Bz": 1.0,
+               "thrust_scale_F_M": 1.0, "misalignment_F_Bx": 0.0, "misalignment_F_Bz": 0.0,
+               "deploy_accel_scale": 1.0, "deploy_accel_bias": 0.0, "sensor_noise_theta": 0.0,
+               "sensor_bias_phi": 0.0, "sensor_latency": 0, "fault_thruster": "none", "command_drop": 0.0}
+    c = campaign.parse_campaign({"deviation": True, "runs": 2, "seed": 11,
+                                 "dispersions": {k: {"dist": "fixed", "value": v} for k, v in nominal.items()}})
+    traj = core_loop.wire_trajectory(Trajectory.load(saved_plan[0]))
+    for run_id in (0, 1):
+        row = campaign.run_one(c.to_payload(), run_id, traj)
+        assert row["status"] == "ok", row["reason"]
+        assert row["final_error_C_m"] == summary["final_error_C_m"]
+        assert row["final_error_B_m"] == summary["final_error_B_m"]
+        f = summary["fuel"]
+        assert (row["fuel_F_Bx"], row["fuel_F_Bz"], row["fuel_F_M"], row["fuel_total"], row["J"]) == (
+            f["F_Bx"], f["F_Bz"], f["F_M"], f["total"], f["J"])
+        assert row["sat_l_ddot0"] == summary["saturation_percent"]["l_ddot0"]
+        assert row["max_error_theta"] == summary["max_error_theta"] and row["max_error_l"] == summary["max_error_l"]
+        assert row["min_tension_N"] == summary["min_tether_tension_N"]
+        assert row["steps"] == summary["steps"]

@@ -661,11 +661,46 @@ def connect(scheduler: str | None, workers: int):
             raise CampaignError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address=None, silence_logs=logging.ERROR)
-    return Client(cluster, set_as_default=False), cluster
+    client = Client(cluster, set_as_default=False)
+    try:
+        from distributed.diagnostics.plugin import WorkerPlugin
+
+        class QuietWorkers(_QuietWorkers, WorkerPlugin):
+            pass
+
+        client.register_plugin(QuietWorkers())
+    except Exception:  # noqa: BLE001  (cosmetic: tracebacks of the workers on Ctrl-C)
+        pass
+    return client, cluster
 
 
-class _Stop(Exception):
-    pass
+class _QuietWorkers:
+    """Worker plugin of the embedded cluster: a terminal Ctrl-C (SIGINT to the whole process group) is handled by
+    the client, which keeps the finished runs and closes the cluster; the worker processes ignore it."""
+
+    name = "tsr-campaign-ignore-sigint"
+
+    def setup(self, worker):
+        import threading
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def teardown(self, worker):
+        pass
+
+
+def _check_out(c, store, meta_path, resume: bool) -> None:
+    out = meta_path.parent
+    if store.parts() or meta_path.exists():
+        if not resume:
+            raise CampaignError(f"{out} already holds a campaign: use --resume to continue it or another --out")
+        try:
+            previous = json.loads(meta_path.read_text())
+        except (OSError, ValueError):
+            raise CampaignError(f"{out}: campaign.json missing or unreadable; cannot resume safely") from None
+        if previous.get("identity") != c.identity():
+            raise CampaignError(f"{out} holds a different campaign (file, seed or dispersions changed): "
+                                "use another --out")
 
 
 def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resume: bool, quiet: bool,
@@ -677,29 +712,30 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
     schema = arrow_schema(c)
     store = ResultStore(out, schema)
     meta_path = out / "campaign.json"
-    if store.parts() or meta_path.exists():
-        if not resume:
-            raise CampaignError(f"{out} already holds a campaign: use --resume to continue it or another --out")
-        try:
-            previous = json.loads(meta_path.read_text())
-        except (OSError, ValueError):
-            raise CampaignError(f"{out}: campaign.json missing or unreadable; cannot resume safely") from None
-        if previous.get("identity") != c.identity():
-            raise CampaignError(f"{out} holds a different campaign (file, seed or dispersions changed): "
-                                "use another --out")
+    external = connect(scheduler, workers) if scheduler else None  # an unreachable scheduler: before anything
+    try:
+        _check_out(c, store, meta_path, resume)
+    except CampaignError:
+        if external is not None:
+            external[0].close()
+        raise
     done_ids = store.finished_ids() if resume else set()
     todo = [i for i in range(c.runs) if i not in done_ids]
-    client, cluster = (None, None) if workers == 0 and not scheduler else connect(scheduler, workers)
+    if external is not None:
+        client, cluster = external
+    else:
+        client, cluster = (None, None) if workers == 0 else connect(None, workers)
     t_start = time.monotonic()
+    loop_wall = 0.0
     interrupted = False
     prev_handler = signal.getsignal(signal.SIGTERM)
     try:
-        traj = core_loop.plan(plan_spec(c), cache_dir=out / "plans" if out.exists() else None)
+        traj = core_loop.plan(plan_spec(c))
         out.mkdir(parents=True, exist_ok=True)
         (out / "plans").mkdir(exist_ok=True)
-        plan_path = out / "plans" / f"plan-{traj.info.get('plan_key', plan_spec(c).key())}.npz"
+        plan_path = out / "plans" / f"plan-{plan_spec(c).key()}.npz"
         if not plan_path.exists():
-            traj.save(plan_path)
+            traj.save(plan_path)  # the plan the runs flew, for replay
         meta = {"identity": c.identity(), "runs": c.runs, "plan": plan_path.name, "name": c.name}
         meta_path.write_text(json.dumps(meta, indent=1))
         (out / "campaign.yaml").write_text(c.source)
@@ -713,6 +749,7 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
         last_flush = time.monotonic()
         payload = c.to_payload()
         counts = {"ok": 0, "failed": 0, "diverged": 0}
+        t_loop = time.monotonic()
         try:
             if client is None:
                 for i in todo:
@@ -747,18 +784,27 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
                             store.append(pending_rows)
                             pending_rows, last_flush = [], time.monotonic()
                 finally:
-                    for f in futures:
-                        if not f.done():
-                            f.cancel()
+                    left = [f for f in futures if not f.done()]
+                    if left:
+                        try:
+                            client.cancel(left)  # one call (a cancel per future is a round trip each)
+                        except Exception:  # noqa: BLE001  (closing anyway)
+                            pass
         except KeyboardInterrupt:
             interrupted = True
         finally:
             store.append(pending_rows)
             progress.close()
+        loop_wall = time.monotonic() - t_loop
         if not interrupted:
             store.compact()
     finally:
         signal.signal(signal.SIGTERM, prev_handler)
+        if cluster is not None:
+            import logging
+            # closing with cancelled tasks in flight makes the scheduler log closed-comm errors: not ours to show
+            for name in ("distributed", "distributed.scheduler", "distributed.core", "distributed.batched"):
+                logging.getLogger(name).setLevel(logging.CRITICAL)
         if client is not None:
             try:
                 client.close(timeout=10)
@@ -773,7 +819,8 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
     n_new = sum(counts.values())
     return {"campaign": c.name, "out": str(out), "results": str(store.dir), "runs": c.runs,
             "skipped_finished": len(done_ids), "ran": n_new, "status_counts": counts, "interrupted": interrupted,
-            "wall_s": wall, "runs_per_s": n_new / wall if wall > 0 else None,
+            "wall_s": wall, "runs_wall_s": loop_wall, "setup_wall_s": t_loop - t_start,
+            "runs_per_s": n_new / loop_wall if loop_wall > 0 else None,
             "workers": "in-process" if client is None else (scheduler or f"LocalCluster({workers})"),
             "plan": str(out / "plans")}
 
@@ -896,12 +943,16 @@ def main(argv=None) -> int:
         summary = execute(c, out, workers=workers, scheduler=args.scheduler, resume=args.resume, quiet=args.json)
     except CampaignError as exc:
         return _fail(str(exc))
+    except RuntimeError as exc:  # planning failed: nothing to fly
+        print(f"tsr-campaign: {exc}", file=sys.stderr)
+        return 1
     if args.json:
         print(json.dumps(summary))
     else:
         s = summary
-        print(f"campaign {s['campaign']}: {s['ran']} runs in {s['wall_s']:.1f} s ({s['runs_per_s'] or 0:.1f} runs/s, "
-              f"{s['workers']}), {s['skipped_finished']} already finished; status {s['status_counts']}; "
+        print(f"campaign {s['campaign']}: {s['ran']} runs in {s['wall_s']:.1f} s (set-up {s['setup_wall_s']:.1f} s, runs "
+              f"{s['runs_per_s'] or 0:.1f}/s on {s['workers']}), {s['skipped_finished']} already finished; "
+              f"status {s['status_counts']}; "
               f"results in {s['results']}" + (" (interrupted)" if s["interrupted"] else ""))
     return 130 if summary["interrupted"] else 0
 

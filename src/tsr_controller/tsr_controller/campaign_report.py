@@ -31,7 +31,9 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    lo, hi = centre - half, centre + half
+    # the ends are exactly 0 / 1 when every run failed / succeeded (the formula gives them up to rounding)
+    return (0.0 if successes == 0 else max(0.0, lo), 1.0 if successes == n else min(1.0, hi))
 
 
 def percentiles(values, qs=(50, 95, 99)) -> dict:

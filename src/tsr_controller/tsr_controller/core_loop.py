@@ -24,6 +24,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -59,7 +60,27 @@ class PlanSpec:
         return values
 
     def key(self) -> str:
-        return hashlib.sha256(json.dumps(dataclasses.asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+        """Digest of the spec and of the planner's and model's source code (a changed planner re-plans)."""
+        text = json.dumps(dataclasses.asdict(self), sort_keys=True) + _code_digest()
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _code_digest() -> str:
+    import tsr_planner
+    import tsr_plant
+
+    h = hashlib.sha256()
+    for pkg in (tsr_planner, tsr_plant):
+        for path in sorted(Path(pkg.__file__).parent.glob("*.py")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def default_plan_cache() -> Path:
+    """TSR_PLAN_CACHE, else ~/.cache/tsr-sil/plans (plans keyed by PlanSpec.key)."""
+    env = os.environ.get("TSR_PLAN_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "tsr-sil" / "plans"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,24 +155,34 @@ def wire_trajectory(traj):
     return Trajectory.from_msg(traj.to_msg(), info=traj.info)
 
 
-def plan(spec: PlanSpec = PlanSpec(), cache_dir: Path | None = None):
-    """The nominal trajectory (wire form) for a PlanSpec: planned once per spec, cached in memory and, with
-    cache_dir, as cache_dir/plan-<key>.npz (Trajectory.save, what `tsr-sil --plan` flies)."""
-    from tsr_msgs_py.views import Trajectory
+def plan(spec: PlanSpec = PlanSpec(), cache_dir: Path | None | bool = True):
+    """The nominal trajectory (wire form) for a PlanSpec: planned once per spec and cached in memory and on
+    disk as <cache_dir>/plan-<key>.npz (Trajectory.save, what `tsr-sil --plan` flies). cache_dir True: the
+    default cache (default_plan_cache()); False/None: memory only."""
+    from tsr_msgs_py.views import Trajectory, ValidationError
 
     key = spec.key()
     if key in _PLAN_CACHE:
         return _PLAN_CACHE[key]
-    path = Path(cache_dir) / f"plan-{key}.npz" if cache_dir is not None else None
+    if cache_dir is True:
+        cache_dir = default_plan_cache()
+    path = Path(cache_dir) / f"plan-{key}.npz" if cache_dir else None
+    traj = None
     if path is not None and path.exists():
-        traj = wire_trajectory(Trajectory.load(path))
-    else:
+        try:
+            traj = wire_trajectory(Trajectory.load(path))
+        except (ValidationError, OSError, ValueError):
+            traj = None  # a damaged cache entry: plan again
+    if traj is None:
         traj = plan_uncached(spec)
         if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
-            traj.save(tmp)
-            tmp.replace(path)
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+                traj.save(tmp)
+                os.replace(tmp, path)
+            except OSError:
+                pass  # a read-only cache is not an error
     _PLAN_CACHE[key] = traj
     return traj
 
