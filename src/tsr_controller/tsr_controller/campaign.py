@@ -708,6 +708,7 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
     """Run the campaign; returns a summary dict. Raises CampaignError for bad input before writing anything."""
     from . import core_loop
 
+    t_start = time.monotonic()
     out = Path(out)
     schema = arrow_schema(c)
     store = ResultStore(out, schema)
@@ -725,7 +726,6 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
         client, cluster = external
     else:
         client, cluster = (None, None) if workers == 0 else connect(None, workers)
-    t_start = time.monotonic()
     loop_wall = 0.0
     interrupted = False
     prev_handler = signal.getsignal(signal.SIGTERM)
