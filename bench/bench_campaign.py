@@ -36,13 +36,15 @@ def bench_core_loop(repeats: int):
     cfg, spec = core_loop.config_from_sil_args(args)
     traj = core_loop.plan(spec)
     la = load()
-    walls = []
+    walls, cpus = [], []
     for _ in range(repeats):
         res = core_loop.fly(cfg, traj, record_y=False)
         walls.append(res.wall_s)
+        cpus.append(res.cpu_s)
     periods = res.applied.shape[0]
     emit(bench="core_loop_nominal", plant="coupled", rate_hz=10.0, periods=periods, load_avg_1min=la,
          us_per_period=spread([w / periods for w in walls], 1e6), runs_per_s=spread([1 / w for w in walls], 1, 2),
+         cpu_us_per_period=spread([c / periods for c in cpus], 1e6), cpu_runs_per_s=spread([1 / c for c in cpus], 1, 2),
          target_us_per_period=100.0, target_runs_per_s=10.0)
 
     shipped = Path(sys.prefix) / "share" / "tsr_controller" / "config" / "chapter_dispersions.yaml"

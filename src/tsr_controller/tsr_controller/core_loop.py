@@ -34,7 +34,7 @@ from tsr_plant import actuators as act_mod
 from tsr_plant import model
 from tsr_plant.sensors import Sensor, SensorConfig
 
-from .tracking import Tracker, stamp_time
+from .tracking import FastReference, Tracker
 
 SENSOR_PARAM_DEFAULTS = {"sensor_noise_std": [0.0] * 6, "sensor_bias": [0.0] * 6, "sensor_latency_periods": 0,
                          "sensor_seed": 0}
@@ -142,7 +142,21 @@ def build_tracker(values: dict, trajectory) -> Tracker:
     unknown = sorted(set(v) - set(controller_defaults()))
     if unknown:
         raise ValueError(f"unknown controller parameter(s) {unknown}")
-    return Tracker(controller_from_values(v), v["control_period_s"], v["safe_deploy_accel"], trajectory)
+    tracker = Tracker(controller_from_values(v), v["control_period_s"], v["safe_deploy_accel"])
+    if trajectory is not None:
+        tracker.set_trajectory(trajectory, _fast_reference(trajectory))
+    return tracker
+
+
+_REF_CACHE: list = []  # [(trajectory, FastReference)] of the last trajectory: runs share one plan
+
+
+def _fast_reference(trajectory) -> FastReference:
+    if _REF_CACHE and _REF_CACHE[0][0] is trajectory:
+        return _REF_CACHE[0][1]
+    ref = FastReference(trajectory)
+    _REF_CACHE[:] = [(trajectory, ref)]
+    return ref
 
 
 # --------------------------------------------------------------------------------------------- planning
@@ -221,12 +235,13 @@ class LoopResult:
     modes: dict
     plant_stats: dict
     wall_s: float
+    cpu_s: float = math.nan  # process CPU time of the run (less sensitive to a shared machine than wall_s)
 
 
 def fly(cfg: LoopConfig, trajectory, record_y: bool = True) -> LoopResult:
     """One closed-loop run on `trajectory` (wire form). Never raises for a run that goes wrong inside the
     loop: divergence of the integrator or an invalid state ends the run with status 'diverged'."""
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     end = float(trajectory.t[-1]) if cfg.end_time_s is None else float(cfg.end_time_s)
     plant, sensor, actuators = build_plant(cfg.plant, end)
     tracker = build_tracker(cfg.controller, trajectory)
@@ -237,23 +252,25 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True) -> LoopResult:
     status, reason = "ok", ""
     decide, measure, accept, apply_act, advance = (tracker.decide_fast, sensor.measure, actuators.accept,
                                                     actuators.apply, plant.advance)
+    ideal_sensor = sensor.config.ideal  # then the measurement is the true state, bit for bit: skip the copy
     nan6 = (math.nan,) * 6
+    ns = 1_000_000_000
     while True:
         x_true = plant.x
-        y = measure(x_true)
-        t = stamp_time(plant.k * period_ns)
+        y = x_true.tolist() if ideal_sensor else measure(x_true).tolist()
+        t_ns = plant.k * period_ns
+        t = t_ns // ns + (t_ns % ns) * 1e-9  # tracking.stamp_time: the float the subscriber sees
         ts.append(t)
         xs.append(x_true)
-        yt = (float(y[0]), float(y[1]), float(y[2]), float(y[3]), float(y[4]), float(y[5]))
         if record_y:
-            ys.append(yt)
-        u, mode, _sat, x_ref = decide(t, yt)
+            ys.append(y)
+        u, mode, _sat, x_ref = decide(t, y)
         modes[mode] += 1
         refs.append(x_ref if x_ref is not None else nan6)
         if plant.finished:
             break
         if mode == "invalid_state":
-            status, reason = "diverged", f"controller: invalid state at t={t:.3f} s: {list(yt)}"
+            status, reason = "diverged", f"controller: invalid state at t={t:.3f} s: {y}"
             break
         if accept():
             u_hold = u
@@ -268,7 +285,7 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True) -> LoopResult:
     stats["dropped_commands"] = actuators.dropped
     return LoopResult(status, reason, np.array(ts), np.array(xs), np.array(ys) if record_y else np.empty((0, 6)),
                       np.array(applied).reshape(-1, 4), np.array(commanded).reshape(-1, 4), np.array(refs), modes,
-                      stats, time.perf_counter() - w0)
+                      stats, time.perf_counter() - w0, time.process_time() - c0)
 
 
 def plant_statistics(plant) -> dict:

@@ -154,9 +154,11 @@ class Tracker:
         if trajectory is not None:
             self.set_trajectory(trajectory)
 
-    def set_trajectory(self, trajectory) -> None:
+    def set_trajectory(self, trajectory, reference: FastReference | None = None) -> None:
+        """Track `trajectory` (reference: its FastReference, if already built)."""
         self.trajectory = trajectory
-        self._ref = FastReference(trajectory)
+        self._ref = reference if reference is not None and reference.trajectory is trajectory else \
+            FastReference(trajectory)
 
     def safe_command(self) -> np.ndarray:
         return np.array([self.safe_deploy_accel, 0.0, 0.0, 0.0])
