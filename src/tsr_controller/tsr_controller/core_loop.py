@@ -24,6 +24,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -33,7 +34,7 @@ from tsr_plant import actuators as act_mod
 from tsr_plant import model
 from tsr_plant.sensors import Sensor, SensorConfig
 
-from .tracking import Tracker, stamp_time
+from .tracking import FastReference, Tracker
 
 SENSOR_PARAM_DEFAULTS = {"sensor_noise_std": [0.0] * 6, "sensor_bias": [0.0] * 6, "sensor_latency_periods": 0,
                          "sensor_seed": 0}
@@ -59,7 +60,27 @@ class PlanSpec:
         return values
 
     def key(self) -> str:
-        return hashlib.sha256(json.dumps(dataclasses.asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+        """Digest of the spec and of the planner's and model's source code (a changed planner re-plans)."""
+        text = json.dumps(dataclasses.asdict(self), sort_keys=True) + _code_digest()
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _code_digest() -> str:
+    import tsr_planner
+    import tsr_plant
+
+    h = hashlib.sha256()
+    for pkg in (tsr_planner, tsr_plant):
+        for path in sorted(Path(pkg.__file__).parent.glob("*.py")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def default_plan_cache() -> Path:
+    """TSR_PLAN_CACHE, else ~/.cache/tsr-sil/plans (plans keyed by PlanSpec.key)."""
+    env = os.environ.get("TSR_PLAN_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "tsr-sil" / "plans"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,7 +142,21 @@ def build_tracker(values: dict, trajectory) -> Tracker:
     unknown = sorted(set(v) - set(controller_defaults()))
     if unknown:
         raise ValueError(f"unknown controller parameter(s) {unknown}")
-    return Tracker(controller_from_values(v), v["control_period_s"], v["safe_deploy_accel"], trajectory)
+    tracker = Tracker(controller_from_values(v), v["control_period_s"], v["safe_deploy_accel"])
+    if trajectory is not None:
+        tracker.set_trajectory(trajectory, _fast_reference(trajectory))
+    return tracker
+
+
+_REF_CACHE: list = []  # [(trajectory, FastReference)] of the last trajectory: runs share one plan
+
+
+def _fast_reference(trajectory) -> FastReference:
+    if _REF_CACHE and _REF_CACHE[0][0] is trajectory:
+        return _REF_CACHE[0][1]
+    ref = FastReference(trajectory)
+    _REF_CACHE[:] = [(trajectory, ref)]
+    return ref
 
 
 # --------------------------------------------------------------------------------------------- planning
@@ -134,24 +169,34 @@ def wire_trajectory(traj):
     return Trajectory.from_msg(traj.to_msg(), info=traj.info)
 
 
-def plan(spec: PlanSpec = PlanSpec(), cache_dir: Path | None = None):
-    """The nominal trajectory (wire form) for a PlanSpec: planned once per spec, cached in memory and, with
-    cache_dir, as cache_dir/plan-<key>.npz (Trajectory.save, what `tsr-sil --plan` flies)."""
-    from tsr_msgs_py.views import Trajectory
+def plan(spec: PlanSpec = PlanSpec(), cache_dir: Path | None | bool = True):
+    """The nominal trajectory (wire form) for a PlanSpec: planned once per spec and cached in memory and on
+    disk as <cache_dir>/plan-<key>.npz (Trajectory.save, what `tsr-sil --plan` flies). cache_dir True: the
+    default cache (default_plan_cache()); False/None: memory only."""
+    from tsr_msgs_py.views import Trajectory, ValidationError
 
     key = spec.key()
     if key in _PLAN_CACHE:
         return _PLAN_CACHE[key]
-    path = Path(cache_dir) / f"plan-{key}.npz" if cache_dir is not None else None
+    if cache_dir is True:
+        cache_dir = default_plan_cache()
+    path = Path(cache_dir) / f"plan-{key}.npz" if cache_dir else None
+    traj = None
     if path is not None and path.exists():
-        traj = wire_trajectory(Trajectory.load(path))
-    else:
+        try:
+            traj = wire_trajectory(Trajectory.load(path))
+        except (ValidationError, OSError, ValueError):
+            traj = None  # a damaged cache entry: plan again
+    if traj is None:
         traj = plan_uncached(spec)
         if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
-            traj.save(tmp)
-            tmp.replace(path)
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+                traj.save(tmp)
+                os.replace(tmp, path)
+            except OSError:
+                pass  # a read-only cache is not an error
     _PLAN_CACHE[key] = traj
     return traj
 
@@ -190,12 +235,13 @@ class LoopResult:
     modes: dict
     plant_stats: dict
     wall_s: float
+    cpu_s: float = math.nan  # process CPU time of the run (less sensitive to a shared machine than wall_s)
 
 
 def fly(cfg: LoopConfig, trajectory, record_y: bool = True) -> LoopResult:
     """One closed-loop run on `trajectory` (wire form). Never raises for a run that goes wrong inside the
     loop: divergence of the integrator or an invalid state ends the run with status 'diverged'."""
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     end = float(trajectory.t[-1]) if cfg.end_time_s is None else float(cfg.end_time_s)
     plant, sensor, actuators = build_plant(cfg.plant, end)
     tracker = build_tracker(cfg.controller, trajectory)
@@ -206,23 +252,25 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True) -> LoopResult:
     status, reason = "ok", ""
     decide, measure, accept, apply_act, advance = (tracker.decide_fast, sensor.measure, actuators.accept,
                                                     actuators.apply, plant.advance)
+    ideal_sensor = sensor.config.ideal  # then the measurement is the true state, bit for bit: skip the copy
     nan6 = (math.nan,) * 6
+    ns = 1_000_000_000
     while True:
         x_true = plant.x
-        y = measure(x_true)
-        t = stamp_time(plant.k * period_ns)
+        y = x_true.tolist() if ideal_sensor else measure(x_true).tolist()
+        t_ns = plant.k * period_ns
+        t = t_ns // ns + (t_ns % ns) * 1e-9  # tracking.stamp_time: the float the subscriber sees
         ts.append(t)
         xs.append(x_true)
-        yt = (float(y[0]), float(y[1]), float(y[2]), float(y[3]), float(y[4]), float(y[5]))
         if record_y:
-            ys.append(yt)
-        u, mode, _sat, x_ref = decide(t, yt)
+            ys.append(y)
+        u, mode, _sat, x_ref = decide(t, y)
         modes[mode] += 1
         refs.append(x_ref if x_ref is not None else nan6)
         if plant.finished:
             break
         if mode == "invalid_state":
-            status, reason = "diverged", f"controller: invalid state at t={t:.3f} s: {list(yt)}"
+            status, reason = "diverged", f"controller: invalid state at t={t:.3f} s: {y}"
             break
         if accept():
             u_hold = u
@@ -237,7 +285,7 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True) -> LoopResult:
     stats["dropped_commands"] = actuators.dropped
     return LoopResult(status, reason, np.array(ts), np.array(xs), np.array(ys) if record_y else np.empty((0, 6)),
                       np.array(applied).reshape(-1, 4), np.array(commanded).reshape(-1, 4), np.array(refs), modes,
-                      stats, time.perf_counter() - w0)
+                      stats, time.perf_counter() - w0, time.process_time() - c0)
 
 
 def plant_statistics(plant) -> dict:
