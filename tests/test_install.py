@@ -159,7 +159,15 @@ def test_installed_yaml_files_match_the_declared_parameters(package, module, tab
     data = yaml.safe_load((Path(get_package_share_directory(package)) / "config" / yaml_name).read_text())
     (values,) = [v["ros__parameters"] for v in data.values()]
     specs = getattr(importlib.import_module(module), table)
-    defaults = {s.name: s.default for s in specs} if hasattr(specs[0], "name") else {s[0]: s[1] for s in specs}
+    defaults = {s.name: s.default for s in specs if hasattr(s, "name")} | {s[0]: s[1] for s in specs
+                                                                          if not hasattr(s, "name")}
+    from tsr_plant.physical_params import PHYSICAL_NAMES, PHYSICAL_PARAMS
+    physical = yaml.safe_load((Path(get_package_share_directory("tsr_plant")) / "config" / "physical.yaml")
+                              .read_text())["/**"]["ros__parameters"]
+    assert physical == pytest.approx({s.name: s.default for s in PHYSICAL_PARAMS})
+    # every node declares the physical table; its own YAML holds the rest (physical.yaml is the one source)
+    assert set(PHYSICAL_NAMES) <= set(defaults) and not set(PHYSICAL_NAMES) & set(values)
+    defaults = {k: v for k, v in defaults.items() if k not in PHYSICAL_NAMES}
     assert set(values) == set(defaults)
     for name, value in values.items():
         assert value == pytest.approx(defaults[name]) if isinstance(value, float) else value == defaults[name], name

@@ -2,6 +2,8 @@
 #   ros2 run tsr_controller controller_node --ros-args --params-file <prefix>/share/tsr_controller/config/controller.yaml
 /**:
   ros__parameters:
+    # physical parameters (m_B, I_B, mu, d, d_M, orbit_altitude_m, tether_EA_N, tether_damping_s):
+    # share/tsr_plant/config/physical.yaml, one file for every node (--params-file it too)
     mode: coordinated             # coordinated (attitude decoupling) | traditional (separate loops)
     gain_schedule: scheduled      # scheduled (theta gains x m* l) | constant (the chapter's)
     k_pl: 0.25                    # tether length P gain [1/s^2]
@@ -12,10 +14,6 @@
     k_dth_constant: 35.0          # [N s/rad]
     k_pph: 1.4                    # attitude P gain [N/rad]
     k_dph: 2.8                    # attitude D gain [N s/rad]
-    m_B: 2.0                      # robot mass [kg], for schedule and decoupling
-    mu: 0.0045                    # tether line density [kg/m]
-    d: 0.3                        # |CB| [m]
-    d_M: 0.2                      # attitude thruster arm [m]
     deploy_accel_min: -0.2        # saturation [m/s^2]
     deploy_accel_max: 0.1
     thrust_max: 0.2               # saturation |F| [N]

@@ -24,6 +24,7 @@ from tsr_msgs_py.params import ParamSpec, check_choices, declare_parameters
 from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, Trajectory, ValidationError,
                                make_diagnostic_array, make_diagnostic_status, stamp_to_seconds)
 from tsr_plant import model, scenario
+from tsr_plant.physical_params import PHYSICAL_PARAMS, model_params
 
 from .control_law import CONSTANT_GAINS, MODES, SCHEDULED_GAINS, SCHEDULES, Gains, TrackingController
 from .tracking import MAX_TETHER_LENGTH_M, Tracker  # noqa: F401  (the per-state decision, shared with core_loop)
@@ -43,10 +44,7 @@ PARAMS = [
     ParamSpec("k_dth_constant", _C.k_dth, "theta D gain, constant schedule [N s/rad]", (0.0, 1e6)),
     ParamSpec("k_pph", _S.k_pph, "attitude P gain [N/rad]", (0.0, 1e3)),
     ParamSpec("k_dph", _S.k_dph, "attitude D gain [N s/rad]", (0.0, 1e3)),
-    ParamSpec("m_B", model.Params.m_B, "robot mass used by schedule and decoupling [kg]", (1e-3, 1e4)),
-    ParamSpec("mu", model.Params.mu, "tether line density used by schedule and decoupling [kg/m]", (0.0, 1.0)),
-    ParamSpec("d", model.Params.d, "|CB| [m]", (1e-3, 10.0)),
-    ParamSpec("d_M", model.Params.d_M, "attitude thruster arm [m]", (1e-3, 10.0)),
+    *PHYSICAL_PARAMS,  # what the controller believes (schedule, decoupling); tsr_plant.physical_params
     ParamSpec("deploy_accel_min", scenario.PLANT_LIMITS.deploy_accel_min, "saturation [m/s^2]", (-100.0, 100.0)),
     ParamSpec("deploy_accel_max", scenario.PLANT_LIMITS.deploy_accel_max, "saturation [m/s^2]", (-100.0, 100.0)),
     ParamSpec("thrust_max", scenario.PLANT_LIMITS.thrust_max, "saturation |F| [N]", (1e-6, 1e3)),
@@ -64,7 +62,7 @@ def controller_from_values(v: dict) -> TrackingController:
     suffix = "scheduled" if v["gain_schedule"] == "scheduled" else "constant"
     gains = Gains(k_pl=v["k_pl"], k_dl=v["k_dl"], k_pth=v[f"k_pth_{suffix}"], k_dth=v[f"k_dth_{suffix}"],
                   k_pph=v["k_pph"], k_dph=v["k_dph"])
-    params = model.Params().replace(m_B=v["m_B"], mu=v["mu"], d=v["d"], d_M=v["d_M"])
+    params = model_params(v)
     limits = scenario.InputLimits(v["deploy_accel_min"], v["deploy_accel_max"], v["thrust_max"])
     return TrackingController(gains, v["gain_schedule"], v["mode"], params, limits)
 

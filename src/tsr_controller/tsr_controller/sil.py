@@ -20,11 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from tsr_plant import model
+from tsr_plant.plant_core import PLANT_VARIANTS
 
 from .sil_children import ChildDied, Children, executable
 from .sil_monitor import Monitor, json_safe, summarize
 
 MODELS = model.VARIANTS
+PLANT_MODELS = PLANT_VARIANTS
 CONTROLLERS = ("coordinated", "traditional", "open-loop", "attitude-only")
 # accepted option ranges (inclusive); the reason is printed with the refusal
 RATE_RANGE_HZ = (0.5, 1000.0)
@@ -48,7 +50,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--deviation-length", type=float, default=0.1, help="initial length deviation with --deviation [m]")
     p.add_argument("--deviation-angle", type=float, default=5.0, help="initial theta deviation with --deviation [deg]")
     p.add_argument("--model", default="coupled", choices=MODELS, help="model the planner transcribes")
-    p.add_argument("--plant-model", default="coupled", choices=MODELS, help="model the plant integrates")
+    p.add_argument("--plant-model", default="coupled", choices=PLANT_MODELS,
+                   help="model the plant integrates (beads: the lumped-mass elastic tether, the truth plant)")
+    p.add_argument("--beads", type=int, default=None, metavar="N",
+                   help="beads plant: number of beads on the reference length (default: the plant's, 20)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a parameter on every node that declares it (repeatable; e.g. mu=0.0054)")
     p.add_argument("--controller", default="coordinated", choices=CONTROLLERS,
                    help="tracking law; open-loop applies u* only, attitude-only closes only the phi loop")
     p.add_argument("--schedule", default="scheduled", choices=["scheduled", "constant"], help="theta gain schedule")
@@ -110,9 +117,14 @@ def validate(args) -> None:
     if args.min_tension is not None:
         _in_range(args.min_tension, MIN_TENSION_RANGE_N, "--min-tension", "N")
     _in_range(args.timeout, TIMEOUT_RANGE_S, "--timeout", "s")
-    args.plant_overrides = parse_assignments(args.plant_param, "--plant-param")
-    args.controller_extra = parse_assignments(args.controller_param, "--controller-param")
-    args.planner_extra = parse_assignments(args.planner_param, "--planner-param")
+    if args.beads is not None and not 1 <= args.beads <= 200:
+        raise UsageError(f"--beads {args.beads} is outside [1, 200]")
+    everyone = parse_assignments(args.param, "--param")
+    args.plant_overrides = {**everyone, **parse_assignments(args.plant_param, "--plant-param")}
+    if args.beads is not None:
+        args.plant_overrides.setdefault("n_beads", int(args.beads))
+    args.controller_extra = {**everyone, **parse_assignments(args.controller_param, "--controller-param")}
+    args.planner_extra = {**everyone, **parse_assignments(args.planner_param, "--planner-param")}
     if args.plan is not None:
         from tsr_msgs_py.views import Trajectory
         if not args.plan.is_file():

@@ -140,6 +140,14 @@ class Monitor:
     def finished(self) -> bool:
         return any(s.message.startswith(("finished", "diverged")) for s in self.plant_status)
 
+    def final_plant_values(self) -> dict:
+        """Values of the plant's terminal status (finished / diverged), or {}."""
+        from tsr_msgs_py.views import diagnostic_values
+        for status in reversed(self.plant_status):
+            if status.message.startswith(("finished", "diverged")):
+                return diagnostic_values(status)
+        return {}
+
     @property
     def diverged(self) -> str:
         return next((s.message for s in self.plant_status if s.message.startswith("diverged")), "")
@@ -171,11 +179,24 @@ def summarize(mon: Monitor, d: float, wall_s: float, args, plant_variant: str) -
     out["controller_clipped_percent"] = {
         name: 100.0 * int(float(ctrl_diag.get(f"saturated_steps_{name}", 0))) / max(1, n)
         for name in model.INPUT_NAMES}
-    if plant_variant in model.VARIANTS:
+    if plant_variant in model.VARIANTS and len(applied):
         tension = np.array([model.tether_force_at_C(x, u, plant_variant)[0]
                             for x, u in zip(states[:n, 1:], applied[:n, 1:])])
         out["min_tether_tension_N"] = float(tension.min()) if tension.size else None
         out["slack_percent"] = 100.0 * float(np.mean(tension < 0)) if tension.size else None
+    final = mon.final_plant_values()
+    if "run_max_bow_m" in final:  # the beads truth plant
+        f = lambda k: float(final[k])  # noqa: E731
+        out["tether"] = {
+            "min_tension_C_N": f("run_min_tension_C_N"), "max_tension_C_N": f("run_max_tension_C_N"),
+            "min_tension_P_N": f("run_min_tension_P_N"), "max_tension_P_N": f("run_max_tension_P_N"),
+            "slack_percent": 100.0 * f("slack_steps") / max(1.0, f("steps")),
+            "max_bow_m": f("run_max_bow_m"), "max_bow_time_s": f("run_max_bow_time_s"),
+            "max_bow_chord_m": f("run_max_bow_chord_m"),
+            "final_chord_PC_m": f("chord_length_m"), "final_paid_out_m": f("paid_out_length_m"),
+        }
+        out["min_tether_tension_N"] = out["tether"]["min_tension_C_N"]
+        out["slack_percent"] = out["tether"]["slack_percent"]
     expected_k = int(round(float(args.tf_used) * 1e9 / mon.period_ns)) if getattr(args, "tf_used", None) else -1
     out["stream"] = {
         "states_received": len(mon.states), "applied_received": len(mon.applied),

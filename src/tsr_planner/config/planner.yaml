@@ -2,6 +2,8 @@
 # Run: planner_node --ros-args --params-file share/tsr_planner/config/planner.yaml
 planner:
   ros__parameters:
+    # physical parameters (m_B, I_B, mu, d, d_M, orbit_altitude_m, tether_EA_N, tether_damping_s):
+    # share/tsr_plant/config/physical.yaml, one file for every node (--params-file it too)
     scenario: chapter            # boundary conditions of section 5.3
     model: coupled               # coupled | chapter | rod
     cost: energy                 # energy (int 1/2 sum F^2 dt, eq. 5.31) | fuel (int sum |F| dt; docs/planner.md)

@@ -61,6 +61,8 @@ def _parser() -> argparse.ArgumentParser:
                    "int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt; fuel: int (|F_Bx| + |F_Bz| + |F_M|) dt (propellant)")
     p.add_argument("--reference-settings", action="store_true", help="the planner's behaviour before the speed "
                    "options (every refinement step solved, no mesh reuse): for comparisons")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="physical parameter the planner believes (repeatable): m_B, I_B, mu, d, d_M, orbit_altitude_m")
     p.add_argument("--out", metavar="FILE", help="write the trajectory (npz, see module doc)")
     p.add_argument("--dt", type=float, default=1.0, help="resampling step of --out [s] (0: collocation nodes)")
     p.add_argument("--json", action="store_true", help="print the JSON object on one line")
@@ -115,8 +117,33 @@ def _check_out(path: str) -> None:
         os.remove(path)
 
 
+def _physical(items: list[str]):
+    """model.Params from --param NAME=VALUE items (tsr_plant.physical_params: the nodes' table)."""
+    from tsr_plant.model import ModelError
+    from tsr_plant.physical_params import PHYSICAL_PARAMS, model_params
+
+    specs = {spec.name: spec for spec in PHYSICAL_PARAMS}
+    values = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in specs:
+            raise UsageError(f"--param {item!r}: expected NAME=VALUE with NAME one of {', '.join(specs)}")
+        try:
+            value = float(text)
+        except ValueError:
+            raise UsageError(f"--param {item!r}: {text!r} is not a number") from None
+        lo, hi = specs[name].range
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise UsageError(f"--param {name}={text}: must be in [{lo:g}, {hi:g}]")
+        values[name] = value
+    try:
+        return model_params(values)
+    except ModelError as exc:
+        raise UsageError(f"--param: {exc}") from None
+
+
 def _settings(args, scenario) -> dict:
-    settings = {"model": args.model, "cost": args.cost}
+    settings = {"model": args.model, "cost": args.cost, "params": args.physical}
     if args.deviation:
         settings["x0"] = tuple(scenario.initial_state(deviation=True))
     if args.tf is not None:
@@ -139,6 +166,7 @@ def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
         _check_numbers(args)
+        args.physical = _physical(args.param)
         if args.out:
             _check_out(args.out)
     except UsageError as exc:

@@ -29,6 +29,7 @@ from tsr_msgs_py import topics, views
 from tsr_msgs_py.params import declare_checked
 from tsr_plant import scenario
 from tsr_plant.model import ModelError
+from tsr_plant.physical_params import PHYSICAL_PARAMS, model_params
 
 from .planner import Planner, PlanResult
 from .problem import DEFAULT_TF_S, PlannerConfig, PlannerConfigError
@@ -52,6 +53,8 @@ def _other(name, default, text):
 
 _D = PlannerConfig()
 PARAMETERS = [
+    # what the planner believes about the robot, tether and orbit: tsr_plant.physical_params (one table)
+    *[_float(spec.name, spec.default, *spec.range, spec.description) for spec in PHYSICAL_PARAMS],
     _other("scenario", "chapter", "scenario of the boundary conditions (only 'chapter', section 5.3)"),
     _other("model", _D.model, "model variant: coupled | chapter | rod"),
     _other("cost", _D.cost, "objective: energy (int 1/2 sum F^2 dt, the chapter's eq. 5.31) | fuel (int sum |F| dt, "
@@ -88,6 +91,10 @@ def config_from_values(values: dict) -> PlannerConfig:
     tension = values.get("min_tether_tension_N", -1.0)
     if tension is not None and not (isinstance(tension, (int, float)) and float(tension) < 0):
         kwargs["min_tether_tension_N"] = tension  # validated by PlannerConfig (non-finite is rejected)
+    try:
+        kwargs["params"] = model_params(values)
+    except ModelError as exc:
+        raise PlannerConfigError(str(exc)) from None
     phi = math.radians(float(values.get("phi_max_deg", math.degrees(_D.phi_max))))
     kwargs.update(phi_min=-phi, phi_max=phi)
     if kwargs.get("degree_max", _D.degree_max) < kwargs.get("mesh_degree", _D.mesh_degree):

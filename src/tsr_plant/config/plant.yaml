@@ -2,13 +2,9 @@
 #   ros2 run tsr_plant plant_node --ros-args --params-file <prefix>/share/tsr_plant/config/plant.yaml
 /**:
   ros__parameters:
+    # physical parameters (m_B, I_B, mu, d, d_M, orbit_altitude_m, tether_EA_N, tether_damping_s):
+    # share/tsr_plant/config/physical.yaml, one file for every node (--params-file it too)
     model_variant: coupled        # coupled | chapter | rod | beads (lumped-mass string tether)
-    m_B: 2.0                      # robot mass [kg]
-    I_B: 0.1                      # robot inertia about y_B [kg m^2]
-    mu: 0.0045                    # tether line density [kg/m]
-    d: 0.3                        # |CB| [m]
-    d_M: 0.2                      # attitude thruster arm [m]
-    orbit_altitude_m: 500000.0    # circular orbit; omega = sqrt(GM / (R_E + h)^3)
     control_period_s: 0.1
     substeps: 10
     integrator: rk4               # rk4 | cvodes
@@ -30,8 +26,6 @@
     publish_visualization: true
     diagnostics_period_s: 1.0
     # lumped-mass tether (model_variant: beads), docs/truth_plant.md
-    tether_EA_N: 312500.0         # E A of a Kevlar line of 4.5 g/m (E = 100 GPa, rho = 1440 kg/m^3) [N]
-    tether_damping_s: 0.01        # Kelvin-Voigt alpha: N_D = alpha EA eps_dot [s]
     n_beads: 20                   # beads on the reference length
     tether_reference_length_m: 1414.2   # nominal segment = reference / (n_beads + 1)
     tether_substeps: 40           # IMEX steps per control period

@@ -25,8 +25,8 @@ PHYSICAL_PARAMS = [
     ParamSpec("d_M", _P.d_M, "attitude thruster arm [m]", (1e-3, 10.0)),
     ParamSpec("orbit_altitude_m", DEFAULT_ALTITUDE_M, "circular orbit altitude; sets the orbit rate omega [m]",
               (1e5, 4e7)),
-    ParamSpec("tether_EA_N", _T.EA_N, "axial stiffness E A of the line (Kevlar 4.5 g/m: 3.125e5; beads plant) [N]",
-              (1.0, 1e9)),
+    ParamSpec("tether_EA_N", _T.EA_N, "axial stiffness E A of the line, > 0 (Kevlar 4.5 g/m: 3.125e5; beads plant) [N]",
+              (0.0, 1e10)),
     ParamSpec("tether_damping_s", _T.alpha_s, "Kelvin-Voigt damping alpha, N_D = alpha EA eps_dot (beads plant) [s]",
               (0.0, 10.0)),
 ]

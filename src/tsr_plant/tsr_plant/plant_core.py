@@ -79,11 +79,16 @@ class Plant:
         self._lower, self._upper = config.limits.lower, config.limits.upper
         self._u_last = np.zeros(4)
         self.beads: BeadsTether | None = None
+        self.tether_stats: dict | None = None  # beads: run extremes of tension at C and P and of the bow
         if config.variant == "beads":
             self._stepper = None
             self._tether_force = None
             self.beads = BeadsTether(config.tether, config.params, config.control_period_s, self.x)
             self.x = self.beads.x6()
+            inf = math.inf
+            self.tether_stats = {"min_tension_C_N": inf, "max_tension_C_N": -inf, "min_tension_P_N": inf,
+                                 "max_tension_P_N": -inf, "max_bow_m": 0.0, "max_bow_time_s": 0.0,
+                                 "max_bow_chord_m": float(np.hypot(*self.beads.r_c))}
         else:
             self._stepper = Stepper(config.variant, config.params, config.control_period_s, config.substeps,
                                     config.integrator)
@@ -142,7 +147,20 @@ class Plant:
         self.min_tension = min(self.min_tension, float(self.beads.tension_min[-1]))
         self.slack_steps += bool(np.any(self.beads.tension_min <= 0))
         self.k += 1
+        self._accumulate_tether_stats()
         return applied, mask
+
+    def _accumulate_tether_stats(self) -> None:
+        """Run extremes of the beads tether, sampled at the end of every control period."""
+        st, b = self.tether_stats, self.beads
+        t_c, t_p, bow = float(b.tension[-1]), float(b.tension[0]), b.max_bow()
+        st["min_tension_C_N"] = min(st["min_tension_C_N"], t_c)
+        st["max_tension_C_N"] = max(st["max_tension_C_N"], t_c)
+        st["min_tension_P_N"] = min(st["min_tension_P_N"], t_p)
+        st["max_tension_P_N"] = max(st["max_tension_P_N"], t_p)
+        if bow > st["max_bow_m"]:
+            st["max_bow_m"], st["max_bow_time_s"] = bow, self.t
+            st["max_bow_chord_m"] = float(np.hypot(*b.r_c))
 
     # --- tether reports (every variant) ---------------------------------------------------------
     def tether_state(self) -> dict:

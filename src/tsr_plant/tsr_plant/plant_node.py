@@ -21,18 +21,14 @@ from . import model, scenario
 from .beads import TetherConfig
 from .integrator import INTEGRATORS
 from .plant_core import PLANT_VARIANTS, TIMING_MODES, Plant, PlantConfig
+from .physical_params import PHYSICAL_PARAMS, model_params
 from .sensors import MAX_LATENCY_PERIODS, Sensor, SensorConfig
 
 _P = model.Params()
 PARAMS = [
     ParamSpec("model_variant", "coupled", "dynamics model the plant integrates (beads: lumped-mass string tether)",
               choices=PLANT_VARIANTS),
-    ParamSpec("m_B", _P.m_B, "robot mass [kg]", (1e-3, 1e4)),
-    ParamSpec("I_B", _P.I_B, "robot moment of inertia about y_B [kg m^2]", (1e-6, 1e4)),
-    ParamSpec("mu", _P.mu, "tether line density [kg/m]", (0.0, 1.0)),
-    ParamSpec("d", _P.d, "distance from tether attachment C to robot centre B [m]", (1e-3, 10.0)),
-    ParamSpec("d_M", _P.d_M, "attitude thruster arm [m]", (1e-3, 10.0)),
-    ParamSpec("orbit_altitude_m", 500e3, "circular orbit altitude; sets the orbit rate omega [m]", (1e5, 4e7)),
+    *PHYSICAL_PARAMS,  # one table for every node (tsr_plant.physical_params, config/physical.yaml)
     ParamSpec("control_period_s", 0.1, "control period: state published and input held this long [s]", (1e-3, 10.0)),
     ParamSpec("substeps", 10, "integrator sub-steps per control period", (1, 10000)),
     ParamSpec("integrator", "rk4", "rk4 (fixed step) or cvodes (adaptive, tol 1e-10)", choices=INTEGRATORS),
@@ -63,10 +59,6 @@ PARAMS = [
 _T = TetherConfig()
 # lumped-mass tether (model_variant: beads); docs/truth_plant.md
 PARAMS += [
-    ParamSpec("tether_EA_N", _T.EA_N, "beads: axial stiffness E A of the line, > 0 (Kevlar 4.5 g/m: 3.125e5) [N]",
-              (0.0, 1e10)),
-    ParamSpec("tether_damping_s", _T.alpha_s, "beads: Kelvin-Voigt damping alpha, N_D = alpha EA eps_dot [s]",
-              (0.0, 10.0)),
     ParamSpec("n_beads", _T.n_beads, "beads: number of beads on the reference length", (1, 200)),
     ParamSpec("tether_reference_length_m", _T.reference_length_m,
               "beads: length carrying n_beads beads; nominal segment = reference / (n_beads + 1) [m]", (1e-3, 1e7)),
@@ -99,8 +91,7 @@ def config_from_values(v: dict) -> PlantConfig:
     reason = check_choices(PARAMS, v)
     if reason:
         raise model.ModelError(reason)
-    params = model.Params(m_B=v["m_B"], I_B=v["I_B"], mu=v["mu"], d=v["d"], d_M=v["d_M"],
-                          omega=model.circular_orbit_rate(v["orbit_altitude_m"]))
+    params = model_params(v)
     x0 = np.array([v["initial_length_m"], v["initial_deploy_rate_mps"], v["initial_theta_rad"], 0.0,
                    v["initial_phi_rad"], 0.0])
     if v["apply_deviation"]:
@@ -345,9 +336,11 @@ class PlantNode(Node):
         self.diag_pub.publish(make_diagnostic_array(plant.t, [status]))
 
     def _publish_status(self, level: int, message: str) -> None:
-        values = {"sim_time_s": self.plant.t, "state": self.plant.x.tolist(), "done": self.done}
+        values = {"sim_time_s": self.plant.t, "state": self.plant.x.tolist(), "done": self.done,
+                  "slack_steps": self.plant.slack_steps, "steps": self.plant.k}
         if self.plant.beads is not None:
             values.update(self._tether_values())
+            values.update({f"run_{k}": v for k, v in self.plant.tether_stats.items()})
         self.status_pub.publish(make_diagnostic_array(self.plant.t, [make_diagnostic_status(
             "tsr_plant/run", level, message, values)]))
 
