@@ -35,6 +35,8 @@ PARAMS = [
     ParamSpec("timing_mode", "lockstep", "lockstep: step when the command for the current time arrives; "
               "free: step on a wall timer", choices=TIMING_MODES),
     ParamSpec("real_time_factor", 1.0, "free mode speed: simulated s per wall s; 0 = as fast as possible", (0.0, 1e6)),
+    ParamSpec("hold_command_periods", 1, "lockstep: periods the last command is held when none arrives; "
+              "after that the thrusters are switched off and the deploy acceleration is 0", (0, 1000000)),
     ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command, then hold the last one [s]",
               (1e-3, 3600.0)),
     ParamSpec("end_time_s", 300.0, "simulated end time; 0 = run until stopped [s]", (0.0, 1e7)),
@@ -143,6 +145,7 @@ class PlantNode(Node):
         self.u_hold = np.zeros(4)  # last valid command; zero until one arrives
         self.pending: Command | None = None
         self.rejected = 0
+        self.missed_commands = 0  # lockstep timeouts in a row
         self.timeouts = 0
         self.last_error = ""
         self.running = False
@@ -218,6 +221,8 @@ class PlantNode(Node):
             self._reject(f"command stamped {stamp_ns * 1e-9:.3f} s is ahead of the plant time {self.plant.t:.3f} s")
             return
         self.u_hold = cmd.u
+        self.missed_commands = 0
+        self.last_error = ""  # a valid command on time: earlier warnings are over (their counters remain)
         if self.running and not self.done:
             self._step()
 
@@ -233,9 +238,14 @@ class PlantNode(Node):
             return
         if time.monotonic() - self._last_publish_wall > self.config.lockstep_timeout_s:
             self.timeouts += 1
+            self.missed_commands += 1
             reason = f"no command for t={self.plant.t:.3f} s within {self.config.lockstep_timeout_s} s"
+            if self.missed_commands > self._values["hold_command_periods"]:
+                # the controller is gone: thrusters off, the deployer keeps its rate (no acceleration)
+                self.u_hold = np.zeros(4)
+                reason += f" ({self.missed_commands} in a row): no controller, thrusters off"
             self.last_error = reason
-            self.get_logger().warning(f"{reason}; holding {self.u_hold.tolist()}")
+            self.get_logger().warning(f"{reason}; applying {self.u_hold.tolist()}")
             self._publish_diagnostics(DIAG_WARN, reason)
             self._step()
 
