@@ -10,7 +10,7 @@
     integrator: rk4               # rk4 | cvodes
     timing_mode: lockstep         # lockstep | free
     real_time_factor: 1.0         # free mode; 0 = as fast as possible
-    hold_command_periods: 1        # lockstep: hold the last command this many missed periods, then thrusters off
+    hold_command_periods: 10       # lockstep: hold the last valid command this many missed periods, then thrusters off
     lockstep_timeout_s: 1.0
     end_time_s: 300.0
     autostart: true

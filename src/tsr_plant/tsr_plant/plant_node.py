@@ -35,7 +35,8 @@ PARAMS = [
     ParamSpec("timing_mode", "lockstep", "lockstep: step when the command for the current time arrives; "
               "free: step on a wall timer", choices=TIMING_MODES),
     ParamSpec("real_time_factor", 1.0, "free mode speed: simulated s per wall s; 0 = as fast as possible", (0.0, 1e6)),
-    ParamSpec("hold_command_periods", 1, "lockstep: periods the last command is held when none arrives; "
+    ParamSpec("hold_command_periods", 10, "lockstep: periods the last valid command is held when none (or only "
+              "rejected ones) arrives; "
               "after that the thrusters are switched off and the deploy acceleration is 0", (0, 1000000)),
     ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command, then hold the last one [s]",
               (1e-3, 3600.0)),
