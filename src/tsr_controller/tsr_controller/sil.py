@@ -69,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="set a controller-node parameter (repeatable)")
     p.add_argument("--planner-param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a planner-node parameter (repeatable)")
+    p.add_argument("--vis-period", type=float, default=0.5, metavar="S",
+                   help="simulated time between robot pose / tether marker messages (0: every period) [s]")
     p.add_argument("--plan", type=Path, default=None, help="use this saved plan (tsr-plan --out) instead of planning")
     p.add_argument("--bag", type=Path, default=None, help="record the run to this MCAP file")
     p.add_argument("--bag-topics", nargs="+", default=None, help="topics to record (default: all TSR topics)")
@@ -117,6 +119,7 @@ def validate(args) -> None:
     if args.min_tension is not None:
         _in_range(args.min_tension, MIN_TENSION_RANGE_N, "--min-tension", "N")
     _in_range(args.timeout, TIMEOUT_RANGE_S, "--timeout", "s")
+    _in_range(args.vis_period, (0.0, 1e6), "--vis-period", "s")
     if args.beads is not None and not 1 <= args.beads <= 200:
         raise UsageError(f"--beads {args.beads} is outside [1, 200]")
     everyone = parse_assignments(args.param, "--param")
@@ -175,7 +178,7 @@ def plant_values(args, tf: float) -> dict:
     values = {"model_variant": args.plant_model, "control_period_s": 1.0 / args.rate,
               "apply_deviation": args.deviation, "deviation_length_m": float(args.deviation_length),
               "deviation_angle_deg": float(args.deviation_angle), "end_time_s": tf, "autostart": False,
-              "lockstep_timeout_s": 2.0}
+              "lockstep_timeout_s": 2.0, "visualization_period_s": float(args.vis_period)}
     values.update(getattr(args, "plant_overrides", {}))
     return values
 

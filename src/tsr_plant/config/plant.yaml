@@ -25,6 +25,7 @@
     deploy_accel_max: 0.1
     thrust_max: 0.2
     publish_visualization: true
+    visualization_period_s: 0.0     # pose/marker every this many simulated s; 0 = every period
     diagnostics_period_s: 1.0
     # lumped-mass tether (model_variant: beads), docs/truth_plant.md
     n_beads: 20                   # beads on the reference length

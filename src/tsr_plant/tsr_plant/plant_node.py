@@ -57,6 +57,8 @@ PARAMS = [
               (-100.0, 100.0)),
     ParamSpec("thrust_max", scenario.PLANT_LIMITS.thrust_max, "thrust limit |F_Bx|, |F_Bz|, |F_M| [N]", (1e-6, 1e3)),
     ParamSpec("publish_visualization", True, "publish robot pose and tether marker for Foxglove / RViz"),
+    ParamSpec("visualization_period_s", 0.0, "simulated time between pose/marker messages; 0 = every control period "
+              "[s]", (0.0, 1e6)),
     ParamSpec("diagnostics_period_s", 1.0, "simulated time between periodic diagnostics [s]", (1e-3, 1e6)),
 ]
 _T = TetherConfig()
@@ -147,6 +149,7 @@ class PlantNode(Node):
         self.pending: Command | None = None
         self.rejected = 0
         self.missed_commands = 0  # lockstep timeouts in a row
+        self._last_vis_ns = -1
         self.timeouts = 0
         self.last_error = ""
         self.running = False
@@ -168,7 +171,8 @@ class PlantNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         if self.done:
             return SetParametersResult(successful=False, reason="the run has finished; start a new plant node")
-        if self.running and any(p.name not in ("publish_visualization", "diagnostics_period_s", "lockstep_timeout_s")
+        if self.running and any(p.name not in ("publish_visualization", "visualization_period_s", "diagnostics_period_s",
+                                               "lockstep_timeout_s")
                                 for p in params):
             return SetParametersResult(successful=False,
                                        reason="only publish_visualization, diagnostics_period_s and "
@@ -300,7 +304,10 @@ class PlantNode(Node):
         if self.deployer_pub.get_subscription_count():
             self._publish_deployer(t)
         if self._values["publish_visualization"]:
-            self._publish_visualization(t, plant.x)
+            vis_ns = int(round(self._values["visualization_period_s"] * 1e9))
+            if vis_ns <= 0 or self._last_vis_ns < 0 or plant.t_ns - self._last_vis_ns >= vis_ns or plant.finished:
+                self._last_vis_ns = plant.t_ns
+                self._publish_visualization(t, plant.x)
         period_ns = int(round(self._values["diagnostics_period_s"] * 1e9))
         if self._last_diag_ns < 0 or plant.t_ns - self._last_diag_ns >= period_ns:
             self._publish_diagnostics(DIAG_OK if not self.last_error else DIAG_WARN,
