@@ -19,14 +19,27 @@ from tsr_msgs_py.views import Trajectory
 
 BAG = Path(__file__).resolve().parents[1] / "bags" / "chapter_closed_loop.mcap"
 TSR_SIL = str(Path(sys.executable).with_name("tsr-sil"))
-_DOMAINS = iter(range(66 + os.getpid() % 10, 100))
+_DOMAINS = iter([66 + (os.getpid() * 7 + i * 3) % 34 for i in range(200)])
+
+
+_STARTED: list = []  # every tsr-sil a test started: killed at teardown, so a failed test leaves nothing behind
 
 
 @pytest.fixture
 def env():
     """A ROS domain of this test's own: nothing latched by another test is seen."""
     e = dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)), PYTHONUNBUFFERED="1")
-    return e
+    yield e
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGCONT)
+            proc.terminate()
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +95,9 @@ def wait_until_published(domain: int, topic: str, timeout_s: float = 120.0) -> N
 
 
 def start_sil(env, *argv):
-    return subprocess.Popen([TSR_SIL, *argv], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    proc = subprocess.Popen([TSR_SIL, *argv], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    _STARTED.append(proc)
+    return proc
 
 
 INJECTOR = r"""
@@ -196,7 +211,7 @@ def test_a_leftover_graph_on_the_domain_is_refused_with_the_reason(env, saved_pl
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         wait_until_published(int(env["ROS_DOMAIN_ID"]), topics.STATE)  # the leftover is up and discoverable
-        res = subprocess.run([TSR_SIL, "--plan", str(saved_plan)], env=env, capture_output=True, text=True,
+        res = subprocess.run([TSR_SIL, "--plan", str(saved_plan), "--graph-check", "30"], env=env, capture_output=True, text=True,
                              timeout=120)
     finally:
         leftover.send_signal(signal.SIGINT)
@@ -284,3 +299,15 @@ def test_two_process_runs_are_bit_identical(env, saved_plan):
         s = json.loads(res.stdout)
         finals.append((s["final_state"], s["fuel"], s["lockstep_timeouts"]))
     assert finals[0] == finals[1] and finals[0][2] == 0
+
+
+def test_a_runner_stopped_for_a_second_loses_no_state_and_finishes(env, saved_plan):
+    proc = start_sil(env, "--plan", str(saved_plan), "--processes", "--json", "--rate", "20")
+    wait_for_line(proc, "closed loop to t_f")
+    os.kill(proc.pid, signal.SIGSTOP)  # the nodes fly on; their states queue for the runner
+    time.sleep(1.0)
+    os.kill(proc.pid, signal.SIGCONT)
+    out = proc.communicate(timeout=300)[0]
+    assert proc.returncode == 0, out[-2000:]
+    s = json.loads(next(line for line in out.splitlines() if line.startswith("{")))
+    assert s["steps"] == 4600 and s["stream"]["states_missing"] == 0 and s["stream"]["applied_received"] == 4600

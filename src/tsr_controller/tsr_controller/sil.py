@@ -78,6 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr, child nodes' stderr discarded")
     p.add_argument("--processes", action="store_true", help="one OS process per node (ros2 run executables)")
     p.add_argument("--timeout", type=float, default=600.0, help="wall-time limit of the whole run [s]")
+    p.add_argument("--graph-check", type=float, default=GRAPH_CHECK_S, metavar="S",
+                   help="wall time to look for TSR nodes already running on the domain before starting (0: skip) [s]")
     return p
 
 
@@ -120,6 +122,7 @@ def validate(args) -> None:
         _in_range(args.min_tension, MIN_TENSION_RANGE_N, "--min-tension", "N")
     _in_range(args.timeout, TIMEOUT_RANGE_S, "--timeout", "s")
     _in_range(args.vis_period, (0.0, 1e6), "--vis-period", "s")
+    _in_range(args.graph_check, (0.0, 600.0), "--graph-check", "s")
     if args.beads is not None and not 1 <= args.beads <= 200:
         raise UsageError(f"--beads {args.beads} is outside [1, 200]")
     everyone = parse_assignments(args.param, "--param")
@@ -323,7 +326,7 @@ def run(args) -> dict:
         runner = rclpy.create_node("tsr_sil")
         nodes.append(runner)
         executor.add_node(runner)
-        check_graph_is_free(loop, runner)
+        check_graph_is_free(loop, runner, args.graph_check)
         mon = Monitor(runner, 1.0 / args.rate)
         if args.bag:
             from tsr_msgs_py.recorder_node import BagRecorder

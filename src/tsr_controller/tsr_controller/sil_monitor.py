@@ -76,9 +76,9 @@ class Monitor:
         self.plan_info: dict = {}
         self.diagnostics: dict[str, dict] = {}  # last values per status name (tsr_plant, tsr_controller)
         self.listener_errors = 0  # anything else a listener caught (never raised into the executor)
-        depth = topics.MONITOR_DEPTH if hasattr(topics, "MONITOR_DEPTH") else 10000
-        node.create_subscription(JointState, topics.STATE, self._on_state, depth)
-        node.create_subscription(JointState, topics.APPLIED_COMMAND, self._on_applied, depth)
+        # as deep as the publishers' history: a runner stalled for a while catches up without loss
+        node.create_subscription(JointState, topics.STATE, self._on_state, topics.STATE_QOS)
+        node.create_subscription(JointState, topics.APPLIED_COMMAND, self._on_applied, topics.COMMAND_QOS)
         node.create_subscription(JointTrajectory, topics.TRAJECTORY, self._on_traj, topics.TRAJECTORY_QOS)
         node.create_subscription(DiagnosticArray, topics.PLANT_STATUS, self._guard(self._on_plant_status),
                                  topics.STATUS_QOS)
