@@ -1,4 +1,6 @@
-"""The controller node: stamped commands, and the safe behaviour on missing, stale or bad input."""
+"""The controller node: stamped commands, and the safe behaviour on missing, stale or bad input.
+
+Each test runs on its own context and domain (conftest.ros_context)."""
 import math
 
 import numpy as np
@@ -18,7 +20,8 @@ def make(ctx, overrides=()):
     from trajectory_msgs.msg import JointTrajectory
     from tsr_controller.controller_node import ControllerNode
 
-    ctrl = ControllerNode(context=ctx, parameter_overrides=list(overrides))
+    # stale_timeout_s 3600 unless a test sets it: a loaded machine must not make a state look stale
+    ctrl = ControllerNode(context=ctx, parameter_overrides=[Parameter("stale_timeout_s", value=3600.0), *overrides])
     peer = rclpy.create_node("peer", context=ctx)
     io = {"cmds": [], "diag": [],
           "state": peer.create_publisher(JointState, topics.STATE, topics.STATE_QOS),
@@ -37,7 +40,7 @@ def make(ctx, overrides=()):
 def send_state(ex, io, t, x):
     n = len(io["cmds"])
     io["state"].publish(State(t, x).to_msg())
-    assert spin_until(ex, lambda: len(io["cmds"]) > n, 10)
+    assert spin_until(ex, lambda: len(io["cmds"]) > n)
     return Command.from_msg(io["cmds"][-1])
 
 
@@ -46,7 +49,7 @@ def test_safe_command_before_trajectory_then_tracking_then_hold(ros_context):
     ref = simulated_reference(30.0)
     cmd = send_state(ex, io, 0.0, ref.x[0])
     assert cmd.t == 0.0 and np.array_equal(cmd.u, [0, 0, 0, 0]) and ctrl.mode == "waiting"
-    assert spin_until(ex, lambda: any(s.values and s.values[0].value == "waiting" for s in io["diag"]), 5)
+    assert spin_until(ex, lambda: any(s.values and s.values[0].value == "waiting" for s in io["diag"]))
     io["traj"].publish(ref.to_msg())
     assert spin_until(ex, lambda: ctrl.trajectory is not None)
     cmd = send_state(ex, io, 10.0, ref.x[100])
@@ -67,10 +70,10 @@ def test_invalid_state_gives_safe_command_with_its_stamp_and_an_error(ros_contex
     msg = State(2.5, np.ones(6)).to_msg()
     msg.velocity = [1.0, math.nan, 0.0]
     io["state"].publish(msg)
-    assert spin_until(ex, lambda: len(io["cmds"]) == 1, 10)
+    assert spin_until(ex, lambda: len(io["cmds"]) == 1)
     cmd = Command.from_msg(io["cmds"][0])
     assert cmd.t == 2.5 and np.array_equal(cmd.u, [-0.01, 0, 0, 0])
-    assert spin_until(ex, lambda: any(s.level == b"\x02" and "non-finite" in s.message for s in io["diag"]), 5)
+    assert spin_until(ex, lambda: any(s.level == b"\x02" and "non-finite" in s.message for s in io["diag"]))
     assert ctrl.mode == "invalid_state"
     send_state(ex, io, 2.6, np.array([2.0, 10, 0, 0, 0, 0]))
     assert ctrl.mode == "tracking"  # resumes on valid input
@@ -82,8 +85,9 @@ def test_stale_state_is_reported_and_answered_with_the_safe_command(ros_context)
     io["traj"].publish(simulated_reference(30.0).to_msg())
     assert spin_until(ex, lambda: ctrl.trajectory is not None)
     send_state(ex, io, 1.0, np.array([11.0, 10, 0, 0, 0, 0]))
-    assert spin_until(ex, lambda: ctrl.mode == "stale", 5)
-    assert spin_until(ex, lambda: any("no state" in s.message for s in io["diag"]), 5)
+    tracked = len(io["cmds"])
+    assert spin_until(ex, lambda: ctrl.mode == "stale")
+    assert spin_until(ex, lambda: any("no state" in s.message for s in io["diag"]) and len(io["cmds"]) > tracked)
     last = Command.from_msg(io["cmds"][-1])
     assert last.t == 1.0 and np.array_equal(last.u, [0, 0, 0, 0])
     ex.shutdown()
@@ -94,7 +98,7 @@ def test_bad_trajectory_and_bad_parameters_are_refused(ros_context):
     msg = simulated_reference(10.0).to_msg()
     msg.points[3].positions = [1.0]
     io["traj"].publish(msg)
-    assert spin_until(ex, lambda: any("trajectory rejected" in s.message for s in io["diag"]), 5)
+    assert spin_until(ex, lambda: any("trajectory rejected" in s.message for s in io["diag"]))
     assert ctrl.trajectory is None
     res = ctrl.set_parameters([Parameter("mode", value="fuzzy")])[0]
     assert not res.successful and "coordinated" in res.reason

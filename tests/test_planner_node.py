@@ -1,82 +1,68 @@
-"""Planner node in-process: services, latched trajectory for late subscribers, status, replan, bad requests."""
-import os
-import threading
-import time
+"""Planner node in-process: services, latched trajectory for late subscribers, status, replan, bad requests.
 
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("ROS_LOG_DIR", "/tmp/roslog_planner")
+Each test has its own graph (context, domain): no test sees another's latched trajectory. The executor spins
+in the test thread (spin_until); nodes and subscriptions are created and destroyed only there."""
+import math
 
-import math  # noqa: E402
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory  # noqa: E402
-
-from tsr_msgs_py import topics, views  # noqa: E402
-from tsr_plant import scenario  # noqa: E402
-from tsr_planner.planner_node import PlannerNode  # noqa: E402
-
-TIMEOUT_S = 60.0
-
-
-def _wait(predicate, timeout=TIMEOUT_S):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.005)
-    return True
+from conftest import spin_until
+from tsr_msgs_py import topics, views
+from tsr_plant import scenario
+from tsr_planner.planner_node import PlannerNode
 
 
 class Graph:
-    """Planner node + a client node on one SingleThreadedExecutor spinning in a thread."""
+    """Planner node + a client node on one SingleThreadedExecutor, spun by the test thread."""
 
-    def __init__(self):
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        overrides = [Parameter("model", value="rod"), Parameter("mesh_tolerance", value=1e-4)]
-        self.node = PlannerNode(context=self.ctx, parameter_overrides=overrides)
-        self.client = rclpy.create_node("planner_test_client", context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
+    def __init__(self, ctx):
+        # the solver's wall-time limit off the test's path: a loaded machine must not fail a plan
+        overrides = [Parameter("model", value="rod"), Parameter("mesh_tolerance", value=1e-4),
+                     Parameter("max_wall_time_s", value=600.0)]
+        self.node = PlannerNode(context=ctx, parameter_overrides=overrides)
+        self.client = rclpy.create_node("planner_test_client", context=ctx)
+        self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)
         self.executor.add_node(self.client)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
         self.plan = self.client.create_client(Trigger, topics.PLAN_SERVICE)
         self.replan = self.client.create_client(Trigger, topics.REPLAN_SERVICE)
         self.state_pub = self.client.create_publisher(JointState, topics.STATE, topics.STATE_QOS)
-        assert self.plan.wait_for_service(10.0) and self.replan.wait_for_service(10.0)
+        assert self.wait(lambda: self.plan.service_is_ready() and self.replan.service_is_ready()
+                         and self.state_pub.get_subscription_count() >= 1)
+
+    def wait(self, predicate, timeout=60.0):
+        return spin_until(self.executor, predicate, timeout)
 
     def call(self, cli):
         future = cli.call_async(Trigger.Request())
-        assert _wait(future.done), "service did not answer"
+        assert self.wait(future.done), "service did not answer"
         return future.result()
 
     def latched(self, msg_type, topic, qos):
         """Messages received by a new (late) subscriber."""
         got = []
         sub = self.client.create_subscription(msg_type, topic, got.append, qos)
-        _wait(lambda: got, 10.0)
+        self.wait(lambda: got)
         self.client.destroy_subscription(sub)
         return got
 
     def close(self):
         self.executor.shutdown()
-        self.thread.join(10.0)
         self.node.destroy_node()
         self.client.destroy_node()
-        rclpy.shutdown(context=self.ctx)
 
 
-@pytest.fixture(scope="module")
-def graph():
-    g = Graph()
+@pytest.fixture
+def graph(ros_context):
+    g = Graph(ros_context)
     yield g
     g.close()
 
@@ -101,14 +87,14 @@ def test_plan_service_serves_a_latched_trajectory_and_status(graph):
 
 def test_node_stays_responsive_during_a_solve(graph):
     first = graph.plan.call_async(Trigger.Request())
-    assert _wait(lambda: graph.node._busy, 10.0)
+    assert graph.wait(lambda: graph.node._busy)
     # while solving, the executor still answers: a parameter read and a second request ("busy")
     assert graph.node.get_parameter("model").value == "rod"
     second = graph.plan.call_async(Trigger.Request())
-    assert _wait(second.done)
+    assert graph.wait(second.done)
     answered_while_busy = not first.done()
     assert not second.result().success and "busy" in second.result().message
-    assert _wait(first.done) and first.result().success
+    assert graph.wait(first.done) and first.result().success
     assert answered_while_busy
 
 
@@ -118,7 +104,7 @@ def test_replan_from_latest_state_is_warm_and_time_shifted(graph):
     x, _ = base.sample(30.0)
     x = x + np.array([0.1, 0.0, math.radians(0.01), 0, 0, 0])
     graph.state_pub.publish(views.State(30.0, x).to_msg())
-    assert _wait(lambda: graph.node._state is not None and graph.node._state.t == 30.0, 10.0)
+    assert graph.wait(lambda: graph.node._state is not None and graph.node._state.t == 30.0)
     resp = graph.call(graph.replan)
     assert resp.success, resp.message
     traj = views.Trajectory.from_msg(graph.latched(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)[0])
@@ -149,7 +135,7 @@ def test_bad_requests_fail_with_reason_and_keep_the_last_trajectory(graph):
     bad = views.State(40.0, np.zeros(6)).to_msg()
     bad.position = [float("nan"), 0.0, 0.0]
     graph.state_pub.publish(bad)
-    assert _wait(lambda: graph.node._state_error is not None, 10.0)
+    assert graph.wait(lambda: graph.node._state_error is not None)
     resp = graph.call(graph.replan)
     assert not resp.success and "non-finite" in resp.message
     after = graph.latched(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)[0]

@@ -1,4 +1,6 @@
-"""The plant node in-process: lockstep determinism, bad input, timeouts, saturation, parameters."""
+"""The plant node in-process: lockstep determinism, bad input, timeouts, saturation, parameters.
+
+Each test runs on its own context and domain (conftest.ros_context): no latched status of another test."""
 import math
 
 import numpy as np
@@ -6,7 +8,7 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-from conftest import spin_until
+from conftest import private_context, spin_until
 from tsr_msgs_py import topics
 from tsr_msgs_py.views import Command, State, diagnostic_values
 
@@ -17,8 +19,10 @@ def make_graph(ctx, controller, overrides=(), record_diagnostics=False):
     from sensor_msgs.msg import JointState
     from tsr_plant.plant_node import PlantNode
 
+    # lockstep_timeout_s 60: a loaded machine must not turn a slow answer into a timeout step
     plant = PlantNode(context=ctx, parameter_overrides=[Parameter("autostart", value=False),
                                                          Parameter("publish_visualization", value=False),
+                                                         Parameter("lockstep_timeout_s", value=60.0),
                                                          *overrides])
     peer = rclpy.create_node("peer", context=ctx)
     pub = peer.create_publisher(JointState, topics.COMMAND, topics.COMMAND_QOS)
@@ -54,23 +58,20 @@ def pd_controller(state):
 def run_lockstep(ctx, end=20.0):
     plant, ex, log, _ = make_graph(ctx, pd_controller, [Parameter("end_time_s", value=end)])
     plant.start()
-    assert spin_until(ex, lambda: plant.done, 60)
-    spin_until(ex, lambda: len(log["states"]) > plant.plant.k, 5)  # the final state in flight
+    assert spin_until(ex, lambda: plant.done)
+    assert spin_until(ex, lambda: len(log["states"]) > plant.plant.k)  # the final state in flight
     ex.shutdown()
-    return plant, np.array(log["states"])
+    timeouts = plant.timeouts
+    for node in ex.get_nodes():
+        node.destroy_node()
+    return timeouts, np.array(log["states"])
 
 
 def test_lockstep_runs_are_bit_identical(ros_context):
-    import rclpy
-
-    plant_a, a = run_lockstep(ros_context)
-    ctx2 = rclpy.Context()
-    rclpy.init(context=ctx2)
-    try:
-        plant_b, b = run_lockstep(ctx2)
-    finally:
-        rclpy.try_shutdown(context=ctx2)
-    assert plant_a.timeouts == 0 and plant_b.timeouts == 0
+    timeouts_a, a = run_lockstep(ros_context)
+    with private_context() as ctx2:
+        timeouts_b, b = run_lockstep(ctx2)
+    assert timeouts_a == 0 and timeouts_b == 0
     assert a.shape == (201, 7)  # t = 0, 0.1, ..., 20 s
     assert np.array_equal(a, b)
     assert np.all(np.diff(a[:, 0]) > 0)
@@ -88,15 +89,18 @@ def test_bad_commands_are_rejected_reported_and_the_last_valid_one_held(ros_cont
             msg.effort = [0.0, 0.0]  # wrong length
         return msg
 
+    # a rejected command is not answered again: the plant steps on the timeout, holding the last valid one
     plant, ex, log, _ = make_graph(ros_context, controller, [Parameter("end_time_s", value=3.0),
-                                                             Parameter("lockstep_timeout_s", value=0.05)])
+                                                             Parameter("lockstep_timeout_s", value=2.0)])
     plant.start()
-    assert spin_until(ex, lambda: plant.done, 30)
-    spin_until(ex, lambda: False, 0.2)
+
+    def warns():
+        return [s for s in log["diag"] if s.level == b"\x01" and "rejected" in s.message]
+
+    assert spin_until(ex, lambda: plant.done and len(warns()) >= 4)
     assert plant.rejected == 4 and plant.plant.k == 30
-    warns = [s for s in log["diag"] if s.level == b"\x01" and "rejected" in s.message]
-    assert len(warns) == 4 and any("non-finite" in s.message for s in warns)
-    assert any("expected 4 values" in s.message for s in warns)
+    assert len(warns()) == 4 and any("non-finite" in s.message for s in warns())
+    assert any("expected 4 values" in s.message for s in warns())
     assert all(np.allclose(u, [-0.05, 0.01, 0.0, 0.0]) for u in log["applied"])  # held, never NaN
     ex.shutdown()
 
@@ -105,10 +109,10 @@ def test_missing_commands_time_out_and_hold(ros_context):
     plant, ex, log, _ = make_graph(ros_context, lambda s: None, [Parameter("end_time_s", value=0.5),
                                                                   Parameter("lockstep_timeout_s", value=0.02)])
     plant.start()
-    assert spin_until(ex, lambda: plant.done, 30)
+    assert spin_until(ex, lambda: plant.done)
     assert plant.timeouts == 5
     assert np.allclose(plant.plant.x[1], 10.0)  # zero deploy acceleration held
-    assert any("no command" in s.message for s in log["diag"])
+    assert spin_until(ex, lambda: any("no command" in s.message for s in log["diag"]))
     ex.shutdown()
 
 
@@ -116,7 +120,7 @@ def test_inputs_are_saturated_to_plant_limits_and_counted(ros_context):
     plant, ex, log, _ = make_graph(ros_context, lambda s: Command(s.t, [-1.0, 0.5, -0.1, -0.3]).to_msg(),
                                    [Parameter("end_time_s", value=1.0)])
     plant.start()
-    assert spin_until(ex, lambda: any(s.message == "finished" for s in log["diag"]), 30)
+    assert spin_until(ex, lambda: any(s.message == "finished" for s in log["diag"]))
     np.testing.assert_allclose(log["applied"][-1], [-0.2, 0.2, -0.1, -0.2])
     assert plant.plant.saturated_steps.tolist() == [10, 10, 0, 10]
     last = diagnostic_values([s for s in log["diag"] if s.name == "tsr_plant"][-1])
@@ -149,14 +153,14 @@ def test_free_running_as_fast_as_possible_and_terminal_status(ros_context):
         Parameter("end_time_s", value=2.0), Parameter("timing_mode", value="free"),
         Parameter("real_time_factor", value=0.0)])
     plant.start()
-    assert spin_until(ex, lambda: plant.done, 30)
+    assert spin_until(ex, lambda: plant.done)
     assert plant.plant.k == 20 and plant.timeouts == 0
     late = rclpy.create_node("late", context=ros_context)
     got = []
     late.create_subscription(DiagnosticArray, topics.PLANT_STATUS, lambda m: got.extend(m.status),
                              topics.STATUS_QOS)
     ex.add_node(late)
-    assert spin_until(ex, lambda: bool(got), 10)
+    assert spin_until(ex, lambda: bool(got))
     assert got[-1].message.startswith("finished at t=2.000")
     ex.shutdown()
 
@@ -166,7 +170,7 @@ def test_slack_tether_is_reported(ros_context):
     plant, ex, log, _ = make_graph(ros_context, lambda s: Command(s.t, [0.1, 0.0, 0.0, 0.0]).to_msg(),
                                    [Parameter("end_time_s", value=1.0)])
     plant.start()
-    assert spin_until(ex, lambda: any(s.message == "finished" for s in log["diag"]), 30)
+    assert spin_until(ex, lambda: any(s.message == "finished" for s in log["diag"]))
     assert plant.plant.slack_steps == 10 and plant.plant.min_tension < 0
     assert any("slack" in s.message for s in log["diag"])
     last = diagnostic_values([s for s in log["diag"] if s.name == "tsr_plant"][-1])
