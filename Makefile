@@ -1,4 +1,5 @@
-# tsr-sil: `make demo` (set up + chapter scenario, recorded), `make test` (set up + tests).
+# tsr-sil: `make demo` (set up + chapter scenario, recorded), `make test` (set up + tests),
+# `make test-stress` (the ROS tests with two busy loops on the CPU).
 PY ?= python3
 VENV := .venv
 VPY := $(VENV)/bin/python
@@ -11,7 +12,7 @@ export ROS_LOG_DIR ?= $(abspath build/ros_log)
 ROS_DOMAIN_ID ?= $(shell echo $$(( ($$$$ % 45) + 10 )))
 export ROS_DOMAIN_ID
 
-.PHONY: install test demo bench clean
+.PHONY: install test test-stress demo bench clean
 
 $(VENV)/.deps: requirements.txt
 	$(PY) -m venv $(VENV)
@@ -27,6 +28,16 @@ install: $(STAMP)
 
 test: install
 	$(VPY) -m pytest -q tests
+
+# The ROS tests (nodes in-process, executables, start-up) under load: two busy loops, started and stopped
+# by PID; the trap stops them however pytest ends.
+STRESS_TESTS := tests/test_node_startup.py tests/test_plant_node.py tests/test_controller_node.py \
+	tests/test_planner_node.py tests/test_install.py tests/test_readme_example.py tests/test_replay_controller.py
+test-stress: install
+	@( while :; do :; done ) & hog1=$$!; ( while :; do :; done ) & hog2=$$!; \
+	trap 'kill $$hog1 $$hog2 2>/dev/null' EXIT; trap 'exit 130' INT TERM; \
+	echo "busy loops: PIDs $$hog1 $$hog2"; \
+	$(VPY) -m pytest -q $(STRESS_TESTS)
 
 demo: install
 	mkdir -p build/demo
