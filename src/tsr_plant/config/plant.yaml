@@ -34,7 +34,7 @@
     tether_damping_s: 0.01        # Kelvin-Voigt alpha: N_D = alpha EA eps_dot [s]
     n_beads: 20                   # beads on the reference length
     tether_reference_length_m: 1414.2   # nominal segment = reference / (n_beads + 1)
-    tether_substeps: 40           # IMEX steps per control period
+    tether_substeps: 20           # IMEX steps per control period
     # sensors (any variant): /tsr/state is a measurement; truth on /tsr/truth/state
     sensor_noise_std: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # l, l_dot, theta, theta_dot, phi, phi_dot (SI)
     sensor_bias: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]

@@ -58,7 +58,7 @@ class TetherConfig:
     alpha_s: float = 0.01  # Kelvin-Voigt damping coefficient alpha (N_D = alpha EA eps_dot) [s]
     n_beads: int = 20  # beads on the reference length (N)
     reference_length_m: float = 1414.2  # length on which n_beads beads sit (capture range) [m]
-    substeps: int = 40  # integration steps per control period
+    substeps: int = 20  # integration steps per control period (h = 5 ms at 0.1 s)
     max_beads: int = 0  # capacity if the line pays out beyond the reference length; 0: 2 n_beads + 2
 
     def __post_init__(self):
