@@ -59,6 +59,10 @@ def test_cost_setting_is_validated():
         ocp.PlannerConfig(cost="fuel", fuel_smoothing_N=0.0)
     assert ocp.PlannerConfig().cost == "energy" and ocp.PlannerConfig().cost_key == ("energy",)
     assert ocp.PlannerConfig(cost="fuel").cost_key == ("fuel", 1.5e-3)
+    # fuel plans need more intervals and time (switches); explicit values win
+    assert (ocp.PlannerConfig().max_intervals, ocp.PlannerConfig().max_wall_time_s) == (120, 20.0)
+    assert (ocp.PlannerConfig(cost="fuel").max_intervals, ocp.PlannerConfig(cost="fuel").max_wall_time_s) == (400, 120.0)
+    assert ocp.PlannerConfig(cost="fuel", max_intervals=50, max_wall_time_s=5.0).max_intervals == 50
     with pytest.raises(ocp.PlannerConfigError):
         ocp.PlannerConfig(model=models.double_integrator(), min_tether_tension_N=0.0)  # no tether there
 

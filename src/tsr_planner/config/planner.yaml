@@ -19,6 +19,6 @@ planner:
     degree_max: 10
     mesh_tolerance: 1.0e-5       # max relative state error per interval
     max_refinements: 10
-    max_wall_time_s: 20.0
+    max_wall_time_s: 20.0        # s per solve; cost: fuel needs more (~120 s, docs/planner.md)
     min_tether_tension_N: -1.0   # N, tension at C >= this at every collocation point; -1: off (README "Tether tension")
     trajectory_dt_s: 1.0         # published trajectory resampled every 1 s (plus mesh boundaries)

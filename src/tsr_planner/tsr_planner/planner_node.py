@@ -69,7 +69,8 @@ PARAMETERS = [
     _int("degree_max", _D.degree_max, 2, 20, "refinement: max degree before an interval is split"),
     _float("mesh_tolerance", _D.mesh_tolerance, 1e-9, 0.1, "refinement stops when max relative error <= this"),
     _int("max_refinements", _D.max_refinements, 0, 50, "max mesh refinement iterations"),
-    _float("max_wall_time_s", _D.max_wall_time_s, 0.05, 600.0, "wall-time limit per solve [s]"),
+    _float("max_wall_time_s", _D.max_wall_time_s, 0.05, 600.0,
+           "wall-time limit per solve [s] (cost fuel: ~120 s needed)"),
     _float("min_tether_tension_N", -1.0, -1.0, 10.0, "keep the tether taut: tension at C >= this [N] at every "
            "collocation point; -1 (any negative value): no tension constraint"),
     _float("trajectory_dt_s", 1.0, 0.0, 60.0, "resampling step of the published trajectory [s] (0: nodes)"),

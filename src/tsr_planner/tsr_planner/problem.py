@@ -122,11 +122,12 @@ class PlannerConfig:
     replan_blend_s: float = 30.0  # replan guess: the initial-state jump fades out over this time [s]
     replan_ipopt_tol: float = 1e-8  # IPOPT tolerance of a replan's first (warm) solve
     replan_tolerance_factor: float = 3.0  # a warm replan accepts its first mesh if error <= factor * mesh_tolerance
-    max_intervals: int = 120
+    max_intervals: int | None = None  # None: 120 (energy), 400 (fuel: its switches need h-refinement)
     # solver
     ipopt_tol: float = 1e-8
     max_iter: int = 1000
-    max_wall_time_s: float = 20.0  # per IPOPT call, and no new refinement starts after it in total
+    max_wall_time_s: float | None = None  # per IPOPT call, and no new refinement starts after it in total;
+    # None: 20 s (energy), 120 s (fuel: ~30 s on a quiet machine, docs/planner.md)
     cost_scale: float = 1e-2  # objective divided by this (typical J) for IPOPT
     warm_start_duals: bool = True  # replans and refinement steps start IPOPT from transferred multipliers
     # speed (docs/planner.md "Speed"); REFERENCE_SETTINGS restores the behaviour before these options
@@ -143,12 +144,16 @@ class PlannerConfig:
             raise PlannerConfigError("params must be a tsr_plant.model.Params")
         object.__setattr__(self, "x0", _state("x0 (initial state)", self.x0))
         object.__setattr__(self, "xf", _state("xf (final state)", self.xf))
+        if self.max_wall_time_s is None:
+            object.__setattr__(self, "max_wall_time_s", 120.0 if self.cost == "fuel" else 20.0)
         for name in ("deploy_accel_min", "deploy_accel_max", "thrust_max", "phi_min", "phi_max",
                      "min_tether_length_m", "tf_s", "tf_min_s", "tf_max_s", "time_weight", "deploy_reg_weight",
                      "deploy_reg_ref", "mesh_grading", "refine_safety", "refine_ipopt_tol", "replan_ipopt_tol",
                      "replan_tolerance_factor", "replan_blend_s", "mesh_tolerance", "ipopt_tol", "max_wall_time_s",
                      "cost_scale", "refine_bound_push", "fuel_smoothing_N"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
+        if self.max_intervals is None:
+            object.__setattr__(self, "max_intervals", 400 if self.cost == "fuel" else 120)
         for name in ("mesh_intervals", "mesh_degree", "degree_min", "degree_max", "max_refinements",
                      "max_intervals", "max_iter"):
             v = getattr(self, name)
