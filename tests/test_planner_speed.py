@@ -62,3 +62,15 @@ def test_resimulation_detects_a_wrong_plan(reference_and_fast):
     assert abs(coarse.cost - fast.cost) < 1e-3 * fast.cost  # its J is close...
     fig = accuracy.resimulate(coarse.solution, coarse.config)
     assert fig["c_miss_m"] > 0.1 and fig["phi_excess_deg"] > 1.0  # ...its trajectory is not (0.9 m, 5.7 deg)
+
+
+@pytest.mark.parametrize("model", ["coupled", "chapter", "rod"])
+def test_shipped_meshes_match_the_default_problems(model):
+    """The first plan in a fresh process jumps only if mesh_library_data.py matches the defaults: regenerate it
+    (python -m tsr_planner.mesh_library) after changing a default, the model or the refinement."""
+    from tsr_planner import mesh_library
+
+    cfg = ocp.PlannerConfig(model=model)
+    mesh = mesh_library.lookup(cfg.problem_key(cfg.tf_s))
+    assert mesh is not None and mesh.n_collocation > cfg.initial_mesh().n_collocation
+    assert mesh_library.lookup(cfg.replace(tf_s=240.0).problem_key(240.0)) is None  # another problem: no entry
