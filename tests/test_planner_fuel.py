@@ -34,14 +34,22 @@ def test_fuel_plan_matches_the_analytic_bang_coast_bang(fuel_and_energy):
     # switching times from the coast speed v = a t1 (the switch itself lies inside a mesh interval)
     v_coast = res.solution.evaluate([TF_S / 2])[0][0, 1]
     assert v_coast / A_MAX == pytest.approx(T1_S, abs=0.05)  # 0.015 s measured
-    # bang-off-bang at the collocation points, away from the two intervals that hold the switches
-    sol = res.solution
-    t, F, b = sol.node_times[:-1], sol.U[:, 1], sol.interval_times
-    k1, k2 = np.searchsorted(b, T1_S) - 1, np.searchsorted(b, TF_S - T1_S) - 1
-    assert b[k1 + 1] - b[k1] < 0.1 * TF_S and b[k2 + 1] - b[k2] < 0.1 * TF_S
-    assert np.all(np.abs(F[t < b[k1]] - A_MAX) <= 1e-6)
-    assert np.all(np.abs(F[(t >= b[k1 + 1]) & (t < b[k2])]) <= 5e-3 * A_MAX)
-    assert np.all(np.abs(F[t >= b[k2 + 1]] + A_MAX) <= 1e-6)
+    # the switches, where the control crosses +-a/2 (the refinement splits intervals holding a switch down to
+    # switch_resolution_s = 0.5 s): measured 0.04 s and 0.15 s early
+    tt = np.linspace(0.0, TF_S, 230001)
+    F_dense = res.solution.evaluate(tt)[1][:, 1]
+    assert tt[np.argmax(F_dense < 0.5 * A_MAX)] == pytest.approx(T1_S, abs=0.25)
+    assert tt[np.argmax(F_dense < -0.5 * A_MAX)] == pytest.approx(TF_S - T1_S, abs=0.25)
+    coast = (tt > T1_S + 1.0) & (tt < TF_S - T1_S - 1.0)
+    assert np.max(np.abs(F_dense[coast])) <= 0.02 * A_MAX  # no Gibbs overshoot on the coast arc (1 % measured)
+    # bang-off-bang at the collocation points, 0.5 s (the switch resolution) away from the switches
+    t, F = res.solution.node_times[:-1], res.solution.U[:, 1]
+    assert np.all(np.abs(F[t < T1_S - 0.5] - A_MAX) <= 1e-6)
+    # (coast: O(delta) from the smoothing, largest next to the switches: 0.67 % of a measured)
+    assert np.all(np.abs(F[(t > T1_S + 0.5) & (t < TF_S - T1_S - 0.5)]) <= 1e-2 * A_MAX)
+    assert np.all(np.abs(F[t > TF_S - T1_S + 0.5] + A_MAX) <= 1e-6)
+    assert res.mesh_history[1].get("unresolved_switches", 0) > 0  # the refinement saw the switches...
+    assert "unresolved_switches" not in res.mesh_history[-1]  # ...and resolved them
     assert np.allclose(res.trajectory.x[-1], [1.0 + D_M, 0, 0, 0, 0, 0], atol=1e-6)
 
 

@@ -125,17 +125,42 @@ def relative_error_scale(sol) -> np.ndarray:
     return np.maximum(np.max(np.abs(sol.X), axis=0), STATE_SCALE)
 
 
+def control_switches(sol, channels, jump: float, min_length_s: float) -> dict:
+    """Intervals holding a control switch: {interval k: split point as a fraction of the interval}. A switch is a
+    jump larger than `jump` between neighbouring collocation values of a control channel inside an interval longer
+    than min_length_s; the split point is midway between those two collocation points (the largest jump wins)."""
+    b, off = sol.interval_times, sol.mesh.offsets
+    out = {}
+    for k, n in enumerate(sol.mesh.degrees):
+        h = b[k + 1] - b[k]
+        if n < 2 or h <= min_length_s:
+            continue
+        u = sol.U[off[k]:off[k] + n][:, list(channels)]
+        d = np.abs(np.diff(u, axis=0)).max(axis=1)
+        i = int(np.argmax(d))
+        if d[i] > jump:
+            tau = lgr.points(n)
+            out[k] = float(0.5 * (tau[i] + tau[i + 1]) + 1.0) / 2.0
+    return out
+
+
 def refine_mesh(mesh: Mesh, errors: np.ndarray, tol: float, degree_min: int, degree_max: int,
-                max_intervals: int, safety: float = 1.0) -> Mesh:
+                max_intervals: int, safety: float = 1.0, splits: dict | None = None) -> Mesh:
     """ph refinement (Patterson, Hager & Rao 2015; GPOPS-II's default): for each interval with error e > tol,
     the degree increase that should bring e below tol at a p-convergence rate of N^-P is
         P = ceil(log(e / tol) / log(N)).
     If N + P <= degree_max the degree is raised (the solution is smooth enough for p-refinement); otherwise the
     interval is split into B = max(ceil((N + P) / degree_min), 2) equal intervals of degree degree_min
     (h-refinement where a higher degree does not pay, e.g. around control switches). `safety` < 1 aims below
-    tol (the estimate is not monotone in N), which saves refinement iterations."""
+    tol (the estimate is not monotone in N), which saves refinement iterations. `splits` ({interval: fraction},
+    control_switches) splits those intervals at the given point into two of degree degree_min instead."""
     fr, deg = [], []
-    for f_k, n, e in zip(mesh.fractions, mesh.degrees, errors):
+    for k, (f_k, n, e) in enumerate(zip(mesh.fractions, mesh.degrees, errors)):
+        if splits and k in splits:
+            a = min(max(splits[k], 0.05), 0.95)
+            fr.extend([f_k * a, f_k * (1.0 - a)])
+            deg.extend([degree_min, degree_min])
+            continue
         if e <= tol:
             fr.append(f_k)
             deg.append(n)

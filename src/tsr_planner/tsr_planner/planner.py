@@ -20,7 +20,7 @@ import numpy as np
 from . import mesh_library
 from .errors import PlannerConfigError
 from .guesses import initial_guess, transfer_guess
-from .mesh import Mesh, refine_mesh, relative_error_scale
+from .mesh import Mesh, control_switches, refine_mesh, relative_error_scale
 from .problem import PlannerConfig, _state, check_boundary_conditions, nlp_bounds, nlp_parameters
 from .solution import CollocationSolution, _trajectory, dense_trajectory, node_tensions
 from .transcription import INPUT_SCALE, STATE_SCALE, TENSION_SCALE, Transcription
@@ -222,6 +222,7 @@ class _MeshSolve:
     max_error: float
     warm_data: dict
     errors: np.ndarray
+    switches: dict  # fuel plans: intervals holding an unresolved thrust switch (mesh.control_switches)
     energy: float  # int 1/2 sum F^2 dt [N^2 s]
     fuel: float  # int sum |F| dt [N s] (LGR quadrature of |F|)
 
@@ -346,8 +347,8 @@ class Planner:
 
     def _accepted(self, run: _Refinement, step: _MeshSolve) -> bool:
         """Stop refining: error within tolerance, refinement limit reached or wall-time budget used."""
-        return (step.max_error <= self._acceptance_tolerance(run) or run.iteration >= self.config.max_refinements
-                or time.perf_counter() > run.deadline)
+        resolved = step.max_error <= self._acceptance_tolerance(run) and not step.switches
+        return resolved or run.iteration >= self.config.max_refinements or time.perf_counter() > run.deadline
 
     def _next_mesh(self, run: _Refinement, mesh: Mesh, step: _MeshSolve) -> Mesh | None:
         """The refined mesh, or None when refinement cannot continue (noted in the history). A cold plan's first
@@ -360,7 +361,7 @@ class Planner:
                 return remembered
         try:
             return refine_mesh(mesh, step.errors, cfg.mesh_tolerance, cfg.degree_min, cfg.degree_max,
-                               cfg.max_intervals, cfg.refine_safety)
+                               cfg.max_intervals, cfg.refine_safety, step.switches)
         except PlannerConfigError as exc:
             run.history[-1]["note"] = str(exc)
             return None
@@ -431,21 +432,26 @@ class Planner:
         self._record(run, entry)
         warm_data = {"mesh": mesh, "z": z, "lam_x": np.asarray(out["lam_x"]).reshape(-1),
                      "lam_g": np.asarray(out["lam_g"]).reshape(-1)}
+        switches = (control_switches(sol, (1, 2, 3), 0.5 * cfg.thrust_max, cfg.switch_resolution_s)
+                    if cfg.cost == "fuel" else {})
+        if switches:
+            entry["unresolved_switches"] = len(switches)
         return _MeshSolve(sol, cost, reg, float(out["f"]) * cfg.cost_scale, ipopt_status, max_err, warm_data,
-                          errors, energy, fuel)
+                          errors, switches, energy, fuel)
 
     def _success(self, run: _Refinement, last: _MeshSolve, t0: float) -> PlanResult:
         """Check the accepted solution against its bounds and boundary conditions and pack the result."""
         cfg = self.config
         sol, max_err, ipopt_status = last.sol, last.max_error, last.ipopt_status
-        converged = max_err <= self._acceptance_tolerance(run)
+        converged = max_err <= self._acceptance_tolerance(run) and not last.switches
         violation = self._verify(sol, run.request.x0, run.request.xf)
         t_total = time.perf_counter() - t0
         if violation > 1e-5:
             return _failure(cfg, f"solution violates bounds or boundary conditions by {violation:.3g} (scaled) "
                                  f"although IPOPT reported {ipopt_status}", ipopt_status, t0, run.history,
                             run.ipopt_iterations)
-        reason = "" if converged else (f"mesh error {max_err:.3g} above tolerance {cfg.mesh_tolerance:.3g} after "
+        reason = "" if converged else (f"mesh error {max_err:.3g} (tolerance {cfg.mesh_tolerance:.3g}), "
+                                       f"{len(last.switches)} unresolved thrust switch(es), after "
                                        f"{len(run.history) - 1} refinement(s) (limit or wall time reached)")
         info = {"model": cfg.model, "status": "success", "cost": last.fuel_or_energy, "objective": last.objective,
                 "regularization": last.reg, "tf": sol.tf, "iterations": run.ipopt_iterations,

@@ -86,6 +86,7 @@ class PlannerConfig:
     # objective: "energy" = int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt (the chapter's eq. 5.31, default);
     # "fuel" = int (|F_Bx| + |F_Bz| + |F_M|) dt, |F| smoothed as sqrt(F^2 + delta^2) - delta, delta = fuel_smoothing_N
     cost: str = "energy"
+    switch_resolution_s: float = 0.5  # fuel plans: intervals holding a thrust switch are split down to this [s]
     fuel_smoothing_N: float = 1.5e-3  # 1 % of thrust_max: smaller deltas stall IPOPT on the TSR (docs/planner.md)
     params: tsr_model.Params = tsr_model.Params()
     x0: tuple | None = None  # None: scenario.initial_state()
@@ -150,7 +151,7 @@ class PlannerConfig:
                      "min_tether_length_m", "tf_s", "tf_min_s", "tf_max_s", "time_weight", "deploy_reg_weight",
                      "deploy_reg_ref", "mesh_grading", "refine_safety", "refine_ipopt_tol", "replan_ipopt_tol",
                      "replan_tolerance_factor", "replan_blend_s", "mesh_tolerance", "ipopt_tol", "max_wall_time_s",
-                     "cost_scale", "refine_bound_push", "fuel_smoothing_N"):
+                     "cost_scale", "refine_bound_push", "fuel_smoothing_N", "switch_resolution_s"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         if self.max_intervals is None:
             object.__setattr__(self, "max_intervals", 400 if self.cost == "fuel" else 120)
@@ -197,6 +198,8 @@ class PlannerConfig:
             raise PlannerConfigError("mesh_tolerance, ipopt_tol, max_wall_time_s and cost_scale must be > 0")
         if self.max_refinements < 0 or self.max_iter < 1:
             raise PlannerConfigError("max_refinements must be >= 0 and max_iter >= 1")
+        if self.switch_resolution_s <= 0:
+            raise PlannerConfigError(f"switch_resolution_s={self.switch_resolution_s} s must be > 0")
         if self.fuel_smoothing_N <= 0 or (self.cost == "fuel" and self.fuel_smoothing_N > 0.1 * self.thrust_max):
             raise PlannerConfigError(f"fuel_smoothing_N={self.fuel_smoothing_N} N must be in (0, 0.1 thrust_max]")
         if self.tension_constrained and not planner_models.is_tsr(self.model):
