@@ -86,6 +86,7 @@ class PlannerConfig:
     # objective: "energy" = int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt (the chapter's eq. 5.31, default);
     # "fuel" = int (|F_Bx| + |F_Bz| + |F_M|) dt, |F| smoothed as sqrt(F^2 + delta^2) - delta, delta = fuel_smoothing_N
     cost: str = "energy"
+    switch_resolution_s: float = 0.5  # fuel plans: intervals holding a thrust switch are split down to this [s]
     fuel_smoothing_N: float = 1.5e-3  # 1 % of thrust_max: smaller deltas stall IPOPT on the TSR (docs/planner.md)
     params: tsr_model.Params = tsr_model.Params()
     x0: tuple | None = None  # None: scenario.initial_state()
@@ -122,11 +123,12 @@ class PlannerConfig:
     replan_blend_s: float = 30.0  # replan guess: the initial-state jump fades out over this time [s]
     replan_ipopt_tol: float = 1e-8  # IPOPT tolerance of a replan's first (warm) solve
     replan_tolerance_factor: float = 3.0  # a warm replan accepts its first mesh if error <= factor * mesh_tolerance
-    max_intervals: int = 120
+    max_intervals: int | None = None  # None: 120 (energy), 400 (fuel: its switches need h-refinement)
     # solver
     ipopt_tol: float = 1e-8
     max_iter: int = 1000
-    max_wall_time_s: float = 20.0  # per IPOPT call, and no new refinement starts after it in total
+    max_wall_time_s: float | None = None  # per IPOPT call, and no new refinement starts after it in total;
+    # None: 20 s (energy), 120 s (fuel: ~30 s on a quiet machine, docs/planner.md)
     cost_scale: float = 1e-2  # objective divided by this (typical J) for IPOPT
     warm_start_duals: bool = True  # replans and refinement steps start IPOPT from transferred multipliers
     # speed (docs/planner.md "Speed"); REFERENCE_SETTINGS restores the behaviour before these options
@@ -143,12 +145,16 @@ class PlannerConfig:
             raise PlannerConfigError("params must be a tsr_plant.model.Params")
         object.__setattr__(self, "x0", _state("x0 (initial state)", self.x0))
         object.__setattr__(self, "xf", _state("xf (final state)", self.xf))
+        if self.max_wall_time_s is None:
+            object.__setattr__(self, "max_wall_time_s", 120.0 if self.cost == "fuel" else 20.0)
         for name in ("deploy_accel_min", "deploy_accel_max", "thrust_max", "phi_min", "phi_max",
                      "min_tether_length_m", "tf_s", "tf_min_s", "tf_max_s", "time_weight", "deploy_reg_weight",
                      "deploy_reg_ref", "mesh_grading", "refine_safety", "refine_ipopt_tol", "replan_ipopt_tol",
                      "replan_tolerance_factor", "replan_blend_s", "mesh_tolerance", "ipopt_tol", "max_wall_time_s",
-                     "cost_scale", "refine_bound_push", "fuel_smoothing_N"):
+                     "cost_scale", "refine_bound_push", "fuel_smoothing_N", "switch_resolution_s"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
+        if self.max_intervals is None:
+            object.__setattr__(self, "max_intervals", 400 if self.cost == "fuel" else 120)
         for name in ("mesh_intervals", "mesh_degree", "degree_min", "degree_max", "max_refinements",
                      "max_intervals", "max_iter"):
             v = getattr(self, name)
@@ -192,6 +198,8 @@ class PlannerConfig:
             raise PlannerConfigError("mesh_tolerance, ipopt_tol, max_wall_time_s and cost_scale must be > 0")
         if self.max_refinements < 0 or self.max_iter < 1:
             raise PlannerConfigError("max_refinements must be >= 0 and max_iter >= 1")
+        if self.switch_resolution_s <= 0:
+            raise PlannerConfigError(f"switch_resolution_s={self.switch_resolution_s} s must be > 0")
         if self.fuel_smoothing_N <= 0 or (self.cost == "fuel" and self.fuel_smoothing_N > 0.1 * self.thrust_max):
             raise PlannerConfigError(f"fuel_smoothing_N={self.fuel_smoothing_N} N must be in (0, 0.1 thrust_max]")
         if self.tension_constrained and not planner_models.is_tsr(self.model):
