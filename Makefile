@@ -13,9 +13,11 @@ export ROS_DOMAIN_ID
 
 .PHONY: install test demo bench clean
 
-$(VENV)/.deps: requirements.txt
+# REQS=requirements.txt installs the runtime only (no tests); the default adds the test requirements.
+REQS ?= requirements-test.txt
+$(VENV)/.deps: requirements.txt requirements-test.txt
 	$(PY) -m venv $(VENV)
-	$(VPY) -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(VPY) -m pip install -q --disable-pip-version-check -r $(REQS)
 	touch $@
 
 $(STAMP): $(VENV)/.deps $(PKG_FILES)

@@ -1,5 +1,9 @@
-"""Bag benchmarks (JSON lines): BagWriter raw-write throughput, and end-to-end recording through
-BagRecorder (publisher and recorder on one executor, and a `tsr-bag record` subprocess), in msgs/s.
+"""Bag benchmarks (JSON lines): BagWriter raw-write throughput, end-to-end recording through
+BagRecorder (publisher and recorder on one executor, and a `tsr-bag record` subprocess), in msgs/s, and
+loss when a `tsr-bag record` process is stopped (SIGSTOP) while states are published, per publisher depth.
+
+    python bench/bench_bag.py            # all
+    python bench/bench_bag.py stopped    # only the stopped-recorder loss (depth 10 as before, 5000 as now)
 """
 import json
 import os
@@ -131,7 +135,64 @@ def recorder_subprocess(n, tmp):
             "msgs_per_s": round((got - 1) / max(d["duration_s"], 1e-9))}
 
 
+def recorder_stopped(n, depth, tmp):
+    """A `tsr-bag record` process is stopped (SIGSTOP) while n states go out from a reliable keep-last `depth`
+    publisher, then continued; one more state follows. Returns what the bag holds and what the recorder reported."""
+    import select
+    import signal
+
+    import rclpy
+    from rclpy.duration import Duration
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+
+    out = Path(tmp) / f"stopped_{depth}_{n}.mcap"
+    env = dict(os.environ)
+    src = str(Path(bag.__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = os.pathsep.join([src] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    proc = subprocess.Popen([sys.executable, "-m", "tsr_msgs_py.bag_cli", "record", "--out", str(out), "--topics",
+                             T.STATE], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node("bench_stop_pub", context=ctx)
+        pub = node.create_publisher(JointState, T.STATE, QoSProfile(depth=depth, reliability=T.STATE_QOS.reliability,
+                                                                    durability=T.STATE_QOS.durability))
+        buf, deadline = b"", time.monotonic() + 30
+        while b"matched " + T.STATE.encode() not in buf and time.monotonic() < deadline:
+            if select.select([proc.stdout], [], [], 0.1)[0]:
+                buf += os.read(proc.stdout.fileno(), 4096)
+        pub.publish(views.State(0.0, np.zeros(6)).to_msg())  # the stream is established before the stop
+        pub.wait_for_all_acked(Duration(seconds=30))
+        proc.send_signal(signal.SIGSTOP)
+        t0 = time.perf_counter()
+        for k in range(1, n):
+            pub.publish(views.State(0.01 * k, np.zeros(6)).to_msg())
+        wall = time.perf_counter() - t0
+        proc.send_signal(signal.SIGCONT)
+        pub.publish(views.State(0.01 * n, np.zeros(6)).to_msg())
+        pub.wait_for_all_acked(Duration(seconds=30))
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        proc.send_signal(signal.SIGCONT)
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+    d = bag.info(out)
+    got = d["message_count"]
+    reported = d["recorder"]["lost_total"] if d.get("recorder") else None
+    return {"bench": "recorder_stopped", "publisher_depth": depth, "published": n + 1, "recorded": got,
+            "lost": n + 1 - got, "reported_lost": reported,
+            "silent_loss": n + 1 - got - (reported or 0), "publish_wall_s": round(wall, 3)}
+
+
 def main():
+    if sys.argv[1:] == ["stopped"]:
+        with tempfile.TemporaryDirectory() as tmp:
+            for n in (1500, 4000, 8000):
+                for depth in (10, T.LOCKSTEP_DEPTH):
+                    print(json.dumps(recorder_stopped(n, depth, tmp)), flush=True)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         s = state_bytes(1)
         for comp in ("zstd", "none"):
@@ -139,6 +200,8 @@ def main():
         print(json.dumps(writer_throughput(trajectory_bytes(), 2_000, "zstd", tmp)), flush=True)
         print(json.dumps(recorder_in_process(20_000, tmp)), flush=True)
         print(json.dumps(recorder_subprocess(20_000, tmp)), flush=True)
+        for depth in (10, T.LOCKSTEP_DEPTH):
+            print(json.dumps(recorder_stopped(4000, depth, tmp)), flush=True)
 
 
 if __name__ == "__main__":

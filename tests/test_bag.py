@@ -507,22 +507,25 @@ def test_stalled_in_process_recorder_reports_what_it_lost(ctx, tmp_path):
 
 
 def test_stopped_standalone_recorder_loses_nothing_silently(ctx, tmp_path):
-    """`tsr-bag record` is stopped (SIGSTOP) while 3,000 states are published with the project's state QoS,
-    then continued: the bag holds every state, or its metadata and the exit report count the missing ones."""
+    """`tsr-bag record` is stopped (SIGSTOP) while 6,000 states are published with the project's state QoS (more
+    than its history, 5000), then continued: every state is in the bag or counted as lost in its metadata and the
+    exit report."""
     from rclpy.duration import Duration
     from sensor_msgs.msg import JointState
 
     out = tmp_path / "stopped.mcap"
     proc = start_cli("record", "--out", str(out), "--topics", T.STATE)
     node = rclpy.create_node("stop_pub", context=ctx)
-    n = 3000
+    n = 6000
     try:
         pub = node.create_publisher(JointState, T.STATE, T.STATE_QOS)
         assert wait_for(lambda: pub.get_subscription_count() > 0 or proc.poll() is not None, timeout=20)
         assert wait_for_line(proc, "matched " + T.STATE, timeout=20)  # the recorder's side of the match, too
+        pub.publish(_state(0))  # the stream is established: loss before a publisher's first message is unknowable
+        assert pub.wait_for_all_acked(Duration(seconds=30))
         proc.send_signal(signal.SIGSTOP)
         try:
-            for k in range(n):
+            for k in range(1, n):
                 pub.publish(_state(k))
         finally:
             proc.send_signal(signal.SIGCONT)

@@ -197,8 +197,10 @@ class BagRecorder(Node):
         return super().destroy_node()
 
 
-def drain(executor, rec: BagRecorder, quiet_s: float = 0.1, max_s: float = 2.0) -> None:
-    """Take what is still queued: spin until no new message for `quiet_s` (at most `max_s`)."""
+def drain(executor, rec: BagRecorder, quiet_s: float = 0.1, max_s: float = 60.0) -> None:
+    """Take what is still queued: spin until no new message for `quiet_s` (at most `max_s`). A recorder that fell
+    behind may have up to RECORD_DEPTH messages per topic queued (seconds of work): a short `max_s` would drop
+    them silently at close."""
     deadline = time.monotonic() + max_s
     last_n, last_change = rec.writer.message_count, time.monotonic()
     while time.monotonic() < deadline:
