@@ -131,7 +131,8 @@ def recorder_subprocess(n, tmp):
     d = bag.info(out)
     got = d["message_count"]
     # receive-time span of the bag: the rate at which the recorder took and wrote messages
-    return {"bench": "recorder_subprocess", "messages": n, "recorded": got, "lost": n - got,
+    reported = d["recorder"]["lost_total"] if d.get("recorder") else None
+    return {"bench": "recorder_subprocess", "messages": n, "recorded": got, "lost": n - got, "reported_lost": reported,
             "msgs_per_s": round((got - 1) / max(d["duration_s"], 1e-9))}
 
 

@@ -128,6 +128,20 @@ def test_message_definition_has_each_dependency_once_depth_first():
         bag.message_definition("sensor_msgs/msg/NoSuchType")
 
 
+def test_definitions_and_type_hashes_agree_with_rosbags():
+    """Our .msg walk and the installed RIHS01 hashes against rosbags' own generators (rosbags stays test-only:
+    its definitions drop the .msg comments rosbag2 keeps, so the schema bytes come from the installed files)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for type_name in sorted({tn for tn, _ in T.TOPIC_TYPES.values()}):
+        assert bag.type_hash(type_name) == store.hash_rihs01(type_name), type_name
+        theirs, _ = store.generate_msgdef(type_name, ros_version=2)
+        deps = [line for line in bag.message_definition(type_name).splitlines() if line.startswith("MSG: ")]
+        assert len(deps) == len(set(deps)), type_name  # each dependency once (rosbag2 orders them sorted, per level)
+        assert set(deps) == {line for line in theirs.splitlines() if line.startswith("MSG: ")}, type_name
+
+
 def test_writer_layout_read_by_rosbags_and_mcap_ros2(tmp_path):
     from mcap.reader import make_reader
     from mcap_ros2.reader import read_ros2_messages
