@@ -128,6 +128,20 @@ def test_message_definition_has_each_dependency_once_depth_first():
         bag.message_definition("sensor_msgs/msg/NoSuchType")
 
 
+def test_definitions_and_type_hashes_agree_with_rosbags():
+    """Our .msg walk and the installed RIHS01 hashes against rosbags' own generators (rosbags stays test-only:
+    its definitions drop the .msg comments rosbag2 keeps, so the schema bytes come from the installed files)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for type_name in sorted({tn for tn, _ in T.TOPIC_TYPES.values()}):
+        assert bag.type_hash(type_name) == store.hash_rihs01(type_name), type_name
+        theirs, _ = store.generate_msgdef(type_name, ros_version=2)
+        deps = [line for line in bag.message_definition(type_name).splitlines() if line.startswith("MSG: ")]
+        assert len(deps) == len(set(deps)), type_name  # each dependency once (rosbag2 orders them sorted, per level)
+        assert set(deps) == {line for line in theirs.splitlines() if line.startswith("MSG: ")}, type_name
+
+
 def test_writer_layout_read_by_rosbags_and_mcap_ros2(tmp_path):
     from mcap.reader import make_reader
     from mcap_ros2.reader import read_ros2_messages
@@ -507,22 +521,25 @@ def test_stalled_in_process_recorder_reports_what_it_lost(ctx, tmp_path):
 
 
 def test_stopped_standalone_recorder_loses_nothing_silently(ctx, tmp_path):
-    """`tsr-bag record` is stopped (SIGSTOP) while 3,000 states are published with the project's state QoS,
-    then continued: the bag holds every state, or its metadata and the exit report count the missing ones."""
+    """`tsr-bag record` is stopped (SIGSTOP) while 6,000 states are published with the project's state QoS (more
+    than its history, 5000), then continued: every state is in the bag or counted as lost in its metadata and the
+    exit report."""
     from rclpy.duration import Duration
     from sensor_msgs.msg import JointState
 
     out = tmp_path / "stopped.mcap"
     proc = start_cli("record", "--out", str(out), "--topics", T.STATE)
     node = rclpy.create_node("stop_pub", context=ctx)
-    n = 3000
+    n = 6000
     try:
         pub = node.create_publisher(JointState, T.STATE, T.STATE_QOS)
         assert wait_for(lambda: pub.get_subscription_count() > 0 or proc.poll() is not None, timeout=20)
         assert wait_for_line(proc, "matched " + T.STATE, timeout=20)  # the recorder's side of the match, too
+        pub.publish(_state(0))  # the stream is established: loss before a publisher's first message is unknowable
+        assert pub.wait_for_all_acked(Duration(seconds=30))
         proc.send_signal(signal.SIGSTOP)
         try:
-            for k in range(n):
+            for k in range(1, n):
                 pub.publish(_state(k))
         finally:
             proc.send_signal(signal.SIGCONT)
