@@ -316,13 +316,23 @@ def test_the_shipped_campaign_is_installed_and_valid():
     assert len(c.dispersions) >= 25
 
 
+@pytest.mark.parametrize("value", [1e-05, 2.5e-06, 1.0221309265974798, -3e-12, 1e+20, 0.0, -0.0, 5.0, 1.5e300])
+def test_plant_param_floats_read_back_exactly_as_yaml(value):
+    text = campaign._format_param(value)
+    back = yaml.safe_load(text)
+    assert isinstance(back, float) and back == value and math.copysign(1, back) == math.copysign(1, value), text
+    assert yaml.safe_load(campaign._format_param([value, 1.0])) == [value, 1.0]
+
+
 def test_replay_argv_passes_every_dispersed_value_as_a_plant_parameter(small_file, tmp_path):
     c = campaign.load_campaign(small_file)
     argv = campaign.replay_argv(c, 3, tmp_path / "plan.npz", tmp_path / "run.mcap")
     seed, values = campaign.sample_run(c, 3)
     params = dict(a.split("=", 1) for a, flag in zip(argv[1:], argv) if flag == "--plant-param")
     assert float(params["m_B"]) == values["m_B"] and float(params["initial_length_m"]) == values["l0"]
-    assert json.loads(params["actuator_thrust_scale"])[1] == values["thrust_scale_F_Bz"]
+    assert yaml.safe_load(params["actuator_thrust_scale"])[1] == values["thrust_scale_F_Bz"]
+    for text in params.values():  # every value reads back as tsr-sil parses it (YAML), floats exactly
+        yaml.safe_load(text)
     assert int(params["sensor_latency_periods"]) == values["sensor_latency"]
     assert params.get("fault_thruster", "none") == values["fault_thruster"]
     assert "--plan" in argv and "--deviation" in argv and argv[argv.index("--bag") + 1] == str(tmp_path / "run.mcap")

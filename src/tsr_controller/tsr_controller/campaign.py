@@ -826,19 +826,33 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
 
 
 # ============================================================================ replay through the ROS SIL
+def _yaml_float(v: float) -> str:
+    """repr(v) in a form YAML 1.1 (PyYAML) reads back as the same float: a mantissa with a dot, a signed
+    exponent ('1e-05' would be a string there, '1.0e-05' is the float)."""
+    text = repr(float(v))
+    mant, e, exp = text.partition("e")
+    if "." not in mant and mant.lstrip("-").isdigit():
+        mant += ".0"
+    if e and exp[:1] not in "+-":
+        exp = "+" + exp
+    return mant + (("e" + exp) if e else "")
+
+
 def _format_param(v) -> str:
+    """A --plant-param value (tsr-sil parses values as YAML)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (list, tuple)):
-        return json.dumps([float(x) for x in v])
+        return "[" + ", ".join(_yaml_float(x) for x in v) + "]"
     if isinstance(v, float):
-        return repr(v)
+        return _yaml_float(v)
     return str(v)
 
 
 def replay_argv(c: Campaign, run_id: int, plan_path: Path, bag: Path | None, as_json: bool = True) -> list[str]:
     """The tsr-sil command line that re-flies run `run_id` through the ROS lockstep SIL (plant parameters via
-    --plant-param NAME=VALUE, one per value that differs from the plant node's default)."""
+    --plant-param NAME=VALUE, one per value that differs from the plant node's default; values in YAML syntax
+    that reads back bit-exactly: floats with a dot and a signed exponent, arrays as [a, b, c])."""
     from . import core_loop
 
     if c.controller_params:
@@ -861,7 +875,7 @@ def replay_argv(c: Campaign, run_id: int, plan_path: Path, bag: Path | None, as_
             continue
         argv += ["--plant-param", f"{name}={_format_param(v)}"]
     if c.end_time_s is not None:
-        argv += ["--plant-param", f"end_time_s={c.end_time_s!r}"]
+        argv += ["--plant-param", f"end_time_s={_yaml_float(c.end_time_s)}"]
     return argv
 
 

@@ -252,6 +252,10 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True) -> LoopResult:
     status, reason = "ok", ""
     decide, measure, accept, apply_act, advance = (tracker.decide_fast, sensor.measure, actuators.accept,
                                                     actuators.apply, plant.advance)
+    # a plant without the coupled plant's running tension statistics but with tether_state() (the truth plant):
+    # sample it every period for the minimum tension and the slack share
+    track_tether = not hasattr(plant, "min_tension") and hasattr(plant, "tether_state")
+    tether: list = []
     ideal_sensor = sensor.config.ideal  # then the measurement is the true state, bit for bit: skip the copy
     nan6 = (math.nan,) * 6
     ns = 1_000_000_000
@@ -281,7 +285,14 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True) -> LoopResult:
             status, reason = "diverged", str(exc)
             break
         applied.append(a)
+        if track_tether:
+            tether.append(plant.tether_state())
     stats = plant_statistics(plant)
+    if tether:
+        tensions = [float(d.get("tension_C_N", math.nan)) for d in tether]
+        stats["min_tension_N"] = float(np.nanmin(tensions)) if np.isfinite(tensions).any() else math.nan
+        stats["slack_percent"] = 100.0 * sum(bool(d.get("slack", False)) for d in tether) / len(tether)
+        stats["max_bow_m"] = max(float(d.get("max_bow_m", math.nan)) for d in tether)
     stats["dropped_commands"] = actuators.dropped
     return LoopResult(status, reason, np.array(ts), np.array(xs), np.array(ys) if record_y else np.empty((0, 6)),
                       np.array(applied).reshape(-1, 4), np.array(commanded).reshape(-1, 4), np.array(refs), modes,
