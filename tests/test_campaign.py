@@ -348,3 +348,16 @@ def test_replay_through_the_ros_sil_reproduces_the_campaign_row(small_file, refe
     bag = tmp_path / "run.mcap"
     assert campaign.main(["replay", "1", "--out", str(out), "--bag", str(bag), "--json"]) == 0
     assert sum(1 for _ in BagReader(bag).messages(["/tsr/state"])) > 10
+
+
+@pytest.mark.skipif("beads" not in campaign.plant_variants(), reason="truth plant (beads) not in this build yet")
+def test_a_campaign_on_the_truth_plant_disperses_the_tether(tmp_path):
+    data = {"name": "truth", "deviation": True, "runs": 2, "seed": 1, "end_time_s": 5.0,
+            "plant": {"model": "beads"},
+            "dispersions": {"EA": {"dist": "uniform", "low": 2.0e4, "high": 8.0e4},
+                            "alpha": {"dist": "uniform", "low": 0.0, "high": 0.05}}}
+    out = tmp_path / "out"
+    assert campaign.main([str(write(tmp_path, data)), "--workers", "0", "--out", str(out), "--json"]) == 0
+    table = rows(out)
+    assert [r["status"] for r in table] == ["ok", "ok"], [r["reason"] for r in table]
+    assert all(math.isfinite(r["min_tension_N"]) for r in table)
