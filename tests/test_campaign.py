@@ -163,14 +163,14 @@ def test_resume_after_a_kill_skips_finished_runs_and_completes_identically(tmp_p
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 60
-        while len(list((out / campaign.RESULTS_DIR).glob("part-*.parquet"))) < 2 and proc.poll() is None:
+        while len(campaign.ResultStore(out, None).finished_ids()) < 5 and proc.poll() is None:
             assert time.monotonic() < deadline
             time.sleep(0.05)
     finally:
         proc.kill()
         proc.wait()
-    done = campaign.ResultStore(out, None).finished_ids()
-    assert 0 < len(done) < 60
+    done = campaign.ResultStore(out, None).finished_ids()  # every finished run survives SIGKILL (journal)
+    assert 5 <= len(done) < 60
     assert campaign.main([str(path), "--workers", "0", "--out", str(out), "--resume", "--json"]) == 0
     resumed = rows(out)
     assert [r["run_id"] for r in resumed] == list(range(60))
@@ -188,7 +188,7 @@ def test_sigint_stops_a_local_cluster_campaign_keeping_finished_runs(tmp_path):
     kids = []
     try:
         deadline = time.monotonic() + 90
-        while not list((out / campaign.RESULTS_DIR).glob("part-*.parquet")):
+        while not campaign.ResultStore(out, None).finished_ids():
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.1)
         kids = psutil.Process(proc.pid).children(recursive=True)

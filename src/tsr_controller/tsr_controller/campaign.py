@@ -540,16 +540,54 @@ class ResultStore:
         self.dir = Path(out) / RESULTS_DIR
         self.schema = schema
         self._seq = 0
+        self._journal_fh = None
+
+    @property
+    def journal(self) -> Path:
+        """Rows finished since the last part, one JSON line each (a line cut by a kill is ignored)."""
+        return self.dir.parent / "journal.jsonl"
 
     def parts(self) -> list[Path]:
         return sorted(self.dir.glob("part-*.parquet")) if self.dir.is_dir() else []
 
+    def journal_rows(self) -> list[dict]:
+        rows = []
+        try:
+            text = self.journal.read_text()
+        except OSError:
+            return rows
+        for line in text.splitlines():
+            try:
+                rows.append(json.loads(line))
+            except ValueError:
+                pass  # the last line of a killed writer
+        return rows
+
     def finished_ids(self) -> set[int]:
         import pyarrow.parquet as pq
-        ids: set[int] = set()
+        ids: set[int] = {int(r["run_id"]) for r in self.journal_rows() if "run_id" in r}
         for p in self.parts():
             ids.update(pq.read_table(p, columns=["run_id"]).column("run_id").to_pylist())
         return ids
+
+    def record(self, row: dict) -> None:
+        """Persist one finished row at once (journal line, flushed to the OS)."""
+        self.dir.parent.mkdir(parents=True, exist_ok=True)
+        if self._journal_fh is None:
+            self._journal_fh = open(self.journal, "a")
+        self._journal_fh.write(json.dumps({f.name: row.get(f.name) for f in self.schema}) + "\n")
+        self._journal_fh.flush()
+
+    def flush(self) -> None:
+        """Move the journal's rows into a Parquet part (then empty the journal)."""
+        rows = self.journal_rows()
+        if rows:
+            self.append(rows)
+        if self._journal_fh is not None:
+            self._journal_fh.close()
+            self._journal_fh = None
+        if self.journal.exists():
+            self.journal.unlink()
 
     def append(self, rows: list[dict]) -> None:
         import pyarrow as pa
@@ -704,7 +742,7 @@ def _check_out(c, store, meta_path, resume: bool) -> None:
 
 
 def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resume: bool, quiet: bool,
-            flush_every_s: float = 1.0, chunk: int = 1) -> dict:
+            flush_every_s: float = 10.0, chunk: int = 1) -> dict:
     """Run the campaign; returns a summary dict. Raises CampaignError for bad input before writing anything."""
     from . import core_loop
 
@@ -745,7 +783,7 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
 
         signal.signal(signal.SIGTERM, on_term)
         progress = Progress(c.runs, len(done_ids), quiet)
-        pending_rows: list[dict] = []
+        store.flush()  # rows a killed run left in the journal become a part first
         last_flush = time.monotonic()
         payload = c.to_payload()
         counts = {"ok": 0, "failed": 0, "diverged": 0}
@@ -754,12 +792,12 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
             if client is None:
                 for i in todo:
                     row = run_one(payload, i, traj)
-                    pending_rows.append(row)
+                    store.record(row)
                     counts[row["status"]] = counts.get(row["status"], 0) + 1
                     progress.update(row)
                     if time.monotonic() - last_flush > flush_every_s:
-                        store.append(pending_rows)
-                        pending_rows, last_flush = [], time.monotonic()
+                        store.flush()
+                        last_flush = time.monotonic()
             else:
                 from dask.distributed import as_completed
 
@@ -777,12 +815,12 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
                                          reason=f"task error: {type(exc).__name__}: {exc}"[:500], worker="")
                                     for i in chunks[futures.index(fut)]]
                         for row in rows:
-                            pending_rows.append(row)
+                            store.record(row)
                             counts[row["status"]] = counts.get(row["status"], 0) + 1
                             progress.update(row)
                         if time.monotonic() - last_flush > flush_every_s:
-                            store.append(pending_rows)
-                            pending_rows, last_flush = [], time.monotonic()
+                            store.flush()
+                            last_flush = time.monotonic()
                 finally:
                     left = [f for f in futures if not f.done()]
                     if left:
@@ -793,7 +831,7 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
         except KeyboardInterrupt:
             interrupted = True
         finally:
-            store.append(pending_rows)
+            store.flush()
             progress.close()
         loop_wall = time.monotonic() - t_loop
         if not interrupted:
