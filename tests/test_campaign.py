@@ -11,6 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -220,6 +221,17 @@ def test_wilson_interval_matches_hand_computed_values():
     assert lo == pytest.approx(0.888250, abs=2e-6) and hi == pytest.approx(0.978456, abs=2e-6)
 
 
+def test_the_g_test_separates_a_cause_from_noise():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 1, 400)
+    failed = x < 0.2
+    assert campaign_report.independence_p_value(x, failed) < 1e-30
+    assert campaign_report.failure_information(x, failed) > 0.5
+    assert campaign_report.independence_p_value(x, rng.permutation(failed)) > 1e-3
+    assert campaign_report.failure_information(["a", "b"] * 200, [True, False] * 200) == pytest.approx(
+        1 - 1 / (2 * 400) / math.log(2), abs=1e-9)  # fully explained, less the Miller-Madow term
+
+
 def test_percentiles_interpolate_between_order_statistics():
     p = campaign_report.percentiles([10, 1, 2, 3, 4, 5, 6, 7, 8, 9, math.nan])
     assert p == {"P50": 5.5, "P95": pytest.approx(9.55), "P99": pytest.approx(9.91)}
@@ -244,6 +256,7 @@ def test_a_dead_thruster_is_ranked_first_by_the_sensitivity_analysis(tmp_path):
     assert rep["sensitivity_ranking_by"] == "failure_information"
     assert rep["sensitivity"][0]["name"] == "thrust_scale_F_Bz"
     assert rep["sensitivity"][0]["score"] > 2 * rep["sensitivity"][1]["score"]
+    assert rep["sensitivity"][0]["significant"] and not any(e["significant"] for e in rep["sensitivity"][1:])
     assert rep["successes"] == 30 - sum(dead)  # every dead-thruster run misses, every other one succeeds
     lo, hi = campaign_report.wilson_interval(rep["successes"], 30)
     assert rep["success_rate_wilson95"] == [lo, hi]

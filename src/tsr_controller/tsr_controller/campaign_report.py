@@ -6,7 +6,9 @@ with end_time_s, to the planned C*(t_end). Success rate with a Wilson score 95 %
 linear interpolation between order statistics (numpy's default, Hyndman-Fan type 7) over the runs that have
 the value. Sensitivity: for each dispersed quantity, the share of the failure entropy it explains (mutual
 information between the quantity, binned at its quantiles or by category, and the failure indicator, with the
-Miller-Madow bias correction, divided by the failure entropy); with no failures (or only failures) the
+Miller-Madow bias correction, divided by the failure entropy), with the p-value of the G-test of
+independence (G = 2 n MI ~ chi^2, B - 1 dof) and "significant" when p < 0.05 / (number of quantities)
+(Bonferroni); with no failures (or only failures) the
 ranking falls back to |Spearman rho| between the quantity and the final error. Figures (PNG): CDF of the
 final error, fuel histogram, final error against each dispersed quantity, the sensitivity ranking.
 """
@@ -80,6 +82,25 @@ def failure_information(values, failed) -> float:
     return float(max(0.0, mi) / h_f)
 
 
+def independence_p_value(values, failed) -> float:
+    """p-value of the G-test that the binned quantity and the failure indicator are independent."""
+    from scipy.stats import chi2
+
+    f = np.asarray(failed, dtype=bool)
+    n = f.size
+    labels, _ = _bins(values, n)
+    b = int(labels.max()) + 1 if n else 0
+    if n == 0 or b < 2 or f.all() or not f.any():
+        return 1.0
+    joint = np.zeros((b, 2))
+    np.add.at(joint, (labels, f.astype(int)), 1)
+    joint = joint[joint.sum(axis=1) > 0]
+    if joint.shape[0] < 2:
+        return 1.0
+    mi = _entropy(joint.sum(axis=1)) + _entropy(joint.sum(axis=0)) - _entropy(joint.ravel())
+    return float(chi2.sf(2 * n * mi, joint.shape[0] - 1))
+
+
 def spearman(x, y) -> float:
     from scipy.stats import spearmanr
 
@@ -134,6 +155,14 @@ def analyse(table, tolerance: float | None = None) -> dict:
     sens.sort(key=lambda e: (-key(e), e["name"]))
     for e in sens:
         e["score"] = key(e)
+    if by_failures and sens:
+        # significance: G-test of independence of the binned quantity and the failure indicator
+        # (G = 2 n MI_plug-in ~ chi^2 with B - 1 degrees of freedom), Bonferroni over the quantities ranked
+        for e in sens:
+            vals = cols[f"d_{e['name']}"]
+            sel = [i for i, v in enumerate(vals) if v is not None]
+            e["p_value"] = independence_p_value([vals[i] for i in sel], failed[sel])
+            e["significant"] = bool(e["p_value"] < 0.05 / len(sens))
     order = sorted(range(n), key=lambda i: (status[i] == "ok", -(err[i] if np.isfinite(err[i]) else math.inf)))
     worst = []
     for i in order[:10]:
@@ -209,8 +238,9 @@ def figures(table, rep: dict, out: Path) -> list[str]:
             ax.tick_params(labelsize=7)
         for ax in axes.ravel()[len(disp):]:
             ax.axis("off")
-        fig.suptitle(f"{metric} [m] against each dispersed quantity")
-        files.append(_save(fig, out / "final_error_scatter.png"))
+        fig.suptitle(f"{metric} [m] against each dispersed quantity (x: failed or diverged)")
+        fig.tight_layout(rect=(0, 0, 1, 0.97))
+        files.append(_save(fig, out / "final_error_scatter.png", layout=False))
 
     sens = rep["sensitivity"]
     if sens:
@@ -224,8 +254,9 @@ def figures(table, rep: dict, out: Path) -> list[str]:
     return files
 
 
-def _save(fig, path: Path) -> str:
-    fig.tight_layout()
+def _save(fig, path: Path, layout: bool = True) -> str:
+    if layout:
+        fig.tight_layout()
     fig.savefig(path, dpi=110)
     import matplotlib.pyplot as plt
     plt.close(fig)
@@ -243,7 +274,10 @@ def format_report(rep: dict) -> str:
              f"fuel [N s]: P50 {fu['P50']:.4g}, P95 {fu['P95']:.4g}, P99 {fu['P99']:.4g}",
              f"sensitivity ({rep['sensitivity_ranking_by']}):"]
     for s in rep["sensitivity"][:8]:
-        lines.append(f"  {s['name']:22s} {s['score']:.3f}  (rho with final error {s['spearman_rho_final_error']:+.2f})")
+        sig = ""
+        if "p_value" in s:
+            sig = f", G-test p {s['p_value']:.2g}{' significant' if s['significant'] else ''}"
+        lines.append(f"  {s['name']:22s} {s['score']:.3f}  (rho with final error {s['spearman_rho_final_error']:+.2f}{sig})")
     lines.append("worst runs:")
     for w in rep["worst_runs"][:5]:
         lines.append(f"  run {w['run_id']} seed {w['seed']} {w['status']}: {w[rep['final_error_metric']]:.4g} m"
