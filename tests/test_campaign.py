@@ -11,6 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -163,14 +164,14 @@ def test_resume_after_a_kill_skips_finished_runs_and_completes_identically(tmp_p
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 60
-        while len(list((out / campaign.RESULTS_DIR).glob("part-*.parquet"))) < 2 and proc.poll() is None:
+        while len(campaign.ResultStore(out, None).finished_ids()) < 5 and proc.poll() is None:
             assert time.monotonic() < deadline
             time.sleep(0.05)
     finally:
         proc.kill()
         proc.wait()
-    done = campaign.ResultStore(out, None).finished_ids()
-    assert 0 < len(done) < 60
+    done = campaign.ResultStore(out, None).finished_ids()  # every finished run survives SIGKILL (journal)
+    assert 5 <= len(done) < 60
     assert campaign.main([str(path), "--workers", "0", "--out", str(out), "--resume", "--json"]) == 0
     resumed = rows(out)
     assert [r["run_id"] for r in resumed] == list(range(60))
@@ -188,7 +189,7 @@ def test_sigint_stops_a_local_cluster_campaign_keeping_finished_runs(tmp_path):
     kids = []
     try:
         deadline = time.monotonic() + 90
-        while not list((out / campaign.RESULTS_DIR).glob("part-*.parquet")):
+        while not campaign.ResultStore(out, None).finished_ids():
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.1)
         kids = psutil.Process(proc.pid).children(recursive=True)
@@ -220,6 +221,17 @@ def test_wilson_interval_matches_hand_computed_values():
     assert lo == pytest.approx(0.888250, abs=2e-6) and hi == pytest.approx(0.978456, abs=2e-6)
 
 
+def test_the_g_test_separates_a_cause_from_noise():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 1, 400)
+    failed = x < 0.2
+    assert campaign_report.independence_p_value(x, failed) < 1e-30
+    assert campaign_report.failure_information(x, failed) > 0.5
+    assert campaign_report.independence_p_value(x, rng.permutation(failed)) > 1e-3
+    assert campaign_report.failure_information(["a", "b"] * 200, [True, False] * 200) == pytest.approx(
+        1 - 1 / (2 * 400) / math.log(2), abs=1e-9)  # fully explained, less the Miller-Madow term
+
+
 def test_percentiles_interpolate_between_order_statistics():
     p = campaign_report.percentiles([10, 1, 2, 3, 4, 5, 6, 7, 8, 9, math.nan])
     assert p == {"P50": 5.5, "P95": pytest.approx(9.55), "P99": pytest.approx(9.91)}
@@ -244,6 +256,7 @@ def test_a_dead_thruster_is_ranked_first_by_the_sensitivity_analysis(tmp_path):
     assert rep["sensitivity_ranking_by"] == "failure_information"
     assert rep["sensitivity"][0]["name"] == "thrust_scale_F_Bz"
     assert rep["sensitivity"][0]["score"] > 2 * rep["sensitivity"][1]["score"]
+    assert rep["sensitivity"][0]["significant"] and not any(e["significant"] for e in rep["sensitivity"][1:])
     assert rep["successes"] == 30 - sum(dead)  # every dead-thruster run misses, every other one succeeds
     lo, hi = campaign_report.wilson_interval(rep["successes"], 30)
     assert rep["success_rate_wilson95"] == [lo, hi]
@@ -316,13 +329,23 @@ def test_the_shipped_campaign_is_installed_and_valid():
     assert len(c.dispersions) >= 25
 
 
+@pytest.mark.parametrize("value", [1e-05, 2.5e-06, 1.0221309265974798, -3e-12, 1e+20, 0.0, -0.0, 5.0, 1.5e300])
+def test_plant_param_floats_read_back_exactly_as_yaml(value):
+    text = campaign._format_param(value)
+    back = yaml.safe_load(text)
+    assert isinstance(back, float) and back == value and math.copysign(1, back) == math.copysign(1, value), text
+    assert yaml.safe_load(campaign._format_param([value, 1.0])) == [value, 1.0]
+
+
 def test_replay_argv_passes_every_dispersed_value_as_a_plant_parameter(small_file, tmp_path):
     c = campaign.load_campaign(small_file)
     argv = campaign.replay_argv(c, 3, tmp_path / "plan.npz", tmp_path / "run.mcap")
     seed, values = campaign.sample_run(c, 3)
     params = dict(a.split("=", 1) for a, flag in zip(argv[1:], argv) if flag == "--plant-param")
     assert float(params["m_B"]) == values["m_B"] and float(params["initial_length_m"]) == values["l0"]
-    assert json.loads(params["actuator_thrust_scale"])[1] == values["thrust_scale_F_Bz"]
+    assert yaml.safe_load(params["actuator_thrust_scale"])[1] == values["thrust_scale_F_Bz"]
+    for text in params.values():  # every value reads back as tsr-sil parses it (YAML), floats exactly
+        yaml.safe_load(text)
     assert int(params["sensor_latency_periods"]) == values["sensor_latency"]
     assert params.get("fault_thruster", "none") == values["fault_thruster"]
     assert "--plan" in argv and "--deviation" in argv and argv[argv.index("--bag") + 1] == str(tmp_path / "run.mcap")
@@ -338,3 +361,16 @@ def test_replay_through_the_ros_sil_reproduces_the_campaign_row(small_file, refe
     bag = tmp_path / "run.mcap"
     assert campaign.main(["replay", "1", "--out", str(out), "--bag", str(bag), "--json"]) == 0
     assert sum(1 for _ in BagReader(bag).messages(["/tsr/state"])) > 10
+
+
+@pytest.mark.skipif("beads" not in campaign.plant_variants(), reason="truth plant (beads) not in this build yet")
+def test_a_campaign_on_the_truth_plant_disperses_the_tether(tmp_path):
+    data = {"name": "truth", "deviation": True, "runs": 2, "seed": 1, "end_time_s": 5.0,
+            "plant": {"model": "beads"},
+            "dispersions": {"EA": {"dist": "uniform", "low": 2.0e4, "high": 8.0e4},
+                            "alpha": {"dist": "uniform", "low": 0.0, "high": 0.05}}}
+    out = tmp_path / "out"
+    assert campaign.main([str(write(tmp_path, data)), "--workers", "0", "--out", str(out), "--json"]) == 0
+    table = rows(out)
+    assert [r["status"] for r in table] == ["ok", "ok"], [r["reason"] for r in table]
+    assert all(math.isfinite(r["min_tension_N"]) for r in table)
