@@ -204,3 +204,30 @@ def test_a_campaign_with_every_dispersion_fixed_at_nominal_reproduces_tsr_sil_de
         assert row["max_error_theta"] == summary["max_error_theta"] and row["max_error_l"] == summary["max_error_l"]
         assert row["min_tension_N"] == summary["min_tether_tension_N"]
         assert row["steps"] == summary["steps"]
+
+
+def test_core_loop_equals_the_ros_sil_with_sensor_errors_actuator_faults_and_drops(saved_plan, tmp_path):
+    """The plant node wires sensors, actuators, faults and drops exactly as the core loop: campaigns replay."""
+    from tsr_msgs_py import topics
+    from tsr_msgs_py.bag import BagReader, decode
+    from tsr_msgs_py.views import State, Trajectory
+
+    path, _ = saved_plan
+    bag = tmp_path / "dispersed.mcap"
+    dispersed = ["sensor_noise_std=[0.01, 0.001, 2e-5, 2e-6, 5e-4, 5e-5]", "sensor_bias=[0.005, 0, 1e-5, 0, 0, 0]",
+                 "sensor_latency_periods=1", "sensor_seed=11", "actuator_thrust_scale=[0.97, 1.02, 1.0]",
+                 "actuator_misalignment_rad=[0.005, -0.004]", "deploy_accel_scale=1.01",
+                 "fault_thruster=F_Bz", "fault_mode=scale", "fault_value=0.5", "fault_start_s=50.0",
+                 "fault_end_s=80.0", "command_drop_probability=0.03", "actuator_seed=5",
+                 "initial_phi_rate_radps=0.002", "m_B=2.04"]
+    argv = ["--deviation", "--json", "--quiet", "--plan", str(path), "--bag", str(bag), "--bag-topics",
+            topics.TRUTH_STATE, *[a for item in dispersed for a in ("--plant-param", item)]]
+    args = sil.build_parser().parse_args(argv)
+    summary = sil.run(args)
+    truth = np.array(sorted((s.t, *s.x) for s in (State.from_msg(decode(m))
+                                                   for m in BagReader(bag).messages([topics.TRUTH_STATE]))))
+    cfg, _ = core_loop.config_from_sil_args(args)
+    res = core_loop.fly(cfg, core_loop.wire_trajectory(Trajectory.load(path)))
+    assert summary["lockstep_timeouts"] == 0 and res.plant_stats["dropped_commands"] > 0
+    assert truth.shape == (res.t.size, 7)
+    assert np.array_equal(truth[:, 1:], res.x), f"max |diff| {np.max(np.abs(truth[:, 1:] - res.x))}"

@@ -123,13 +123,7 @@ def build_plant(values: dict, end_time_s: float):
         raise model.ModelError(f"unknown plant parameter(s) {unknown}")
     v.update(values)
     v["end_time_s"] = float(end_time_s)
-    cfg = plant_node.config_from_values(v)
-    rates = (float(v["initial_theta_rate_radps"]), float(v["initial_phi_rate_radps"]))
-    if rates != (0.0, 0.0):
-        x0 = list(cfg.initial_state)
-        x0[3] += rates[0]
-        x0[5] += rates[1]
-        cfg = dataclasses.replace(cfg, initial_state=tuple(x0))
+    cfg = plant_node.config_from_values(v)  # the initial rates included, as the plant node does
     sensor = Sensor(SensorConfig(noise_std=tuple(v["sensor_noise_std"]), bias=tuple(v["sensor_bias"]),
                                  latency_periods=int(v["sensor_latency_periods"]), seed=int(v["sensor_seed"])))
     return Plant(cfg), sensor, act_mod.Actuators(act_mod.config_from_values(v))

@@ -102,10 +102,26 @@ def parse_assignments(items: list[str], option: str) -> dict:
             value = yaml.safe_load(text) if text.strip() else ""
         except yaml.YAMLError as exc:
             raise UsageError(f"{option} {item!r}: value is not valid YAML ({str(exc).splitlines()[0]})") from None
-        if isinstance(value, float) and not math.isfinite(value):
+        value = _numbers(value)
+        if any(isinstance(v, float) and not math.isfinite(v) for v in (value if isinstance(value, list) else [value])):
             raise UsageError(f"{option} {item!r}: value must be finite")
         out[name.strip()] = value
     return out
+
+
+def _numbers(value):
+    """YAML 1.1 reads 2e-5 (no dot) as a string: take such strings as the floats they spell."""
+    if isinstance(value, list):
+        items = [_numbers(v) for v in value]
+        if any(isinstance(v, float) for v in items):  # [0.5, 0] is a double array, not a mixed one
+            items = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in items]
+        return items
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
 
 
 def validate(args) -> None:
@@ -181,7 +197,7 @@ def plant_values(args, tf: float) -> dict:
     values = {"model_variant": args.plant_model, "control_period_s": 1.0 / args.rate,
               "apply_deviation": args.deviation, "deviation_length_m": float(args.deviation_length),
               "deviation_angle_deg": float(args.deviation_angle), "end_time_s": tf, "autostart": False,
-              "lockstep_timeout_s": 2.0, "visualization_period_s": float(args.vis_period)}
+              "lockstep_timeout_s": 2.0, "visualization_period_s": float(getattr(args, "vis_period", 0.0))}
     values.update(getattr(args, "plant_overrides", {}))
     return values
 

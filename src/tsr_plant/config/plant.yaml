@@ -36,3 +36,17 @@
     sensor_bias: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     sensor_latency_periods: 0     # whole control periods
     sensor_seed: 0
+    # actuator errors, faults and command drops (tsr_plant.actuators, docs/campaign.md): nominal
+    actuator_thrust_scale: [1.0, 1.0, 1.0]
+    actuator_misalignment_rad: [0.0, 0.0]
+    deploy_accel_scale: 1.0
+    deploy_accel_bias_mps2: 0.0
+    fault_thruster: "none"
+    fault_mode: "none"
+    fault_value: 0.0
+    fault_start_s: 0.0
+    fault_end_s: 10000000.0
+    command_drop_probability: 0.0
+    actuator_seed: 0
+    initial_theta_rate_radps: 0.0
+    initial_phi_rate_radps: 0.0

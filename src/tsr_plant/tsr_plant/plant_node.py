@@ -17,7 +17,7 @@ from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, V
                                make_diagnostic_array, make_diagnostic_status, seconds_to_stamp,
                                stamp_to_nanoseconds)
 
-from . import model, scenario
+from . import actuators, model, scenario
 from .beads import TetherConfig
 from .integrator import INTEGRATORS
 from .plant_core import PLANT_VARIANTS, TIMING_MODES, Plant, PlantConfig
@@ -78,6 +78,8 @@ PARAMS += [
               (0, MAX_LATENCY_PERIODS)),
     ParamSpec("sensor_seed", 0, "seed of the sensor noise (PCG64): same seed, same noise", (0, 2**31 - 1)),
 ]
+# actuator errors, faults and command drops (tsr_plant.actuators; docs/campaign.md); all nominal by default
+PARAMS += [*actuators.PARAMS, *actuators.INITIAL_RATE_PARAMS]
 
 
 def tether_config_from_values(v: dict) -> TetherConfig:
@@ -97,8 +99,8 @@ def config_from_values(v: dict) -> PlantConfig:
     if reason:
         raise model.ModelError(reason)
     params = model_params(v)
-    x0 = np.array([v["initial_length_m"], v["initial_deploy_rate_mps"], v["initial_theta_rad"], 0.0,
-                   v["initial_phi_rad"], 0.0])
+    x0 = np.array([v["initial_length_m"], v["initial_deploy_rate_mps"], v["initial_theta_rad"],
+                   v.get("initial_theta_rate_radps", 0.0), v["initial_phi_rad"], v.get("initial_phi_rate_radps", 0.0)])
     if v["apply_deviation"]:
         x0[0] += v["deviation_length_m"]
         x0[2] += math.radians(v["deviation_angle_deg"])
@@ -122,6 +124,7 @@ class PlantNode(Node):
         self.plant = Plant(self.config)
         self.sensor = Sensor(sensor_config_from_values(self._values))
         self._ideal_sensor = self.sensor.config.ideal  # measurement = truth, bit for bit: skip the model
+        self.actuators = actuators.Actuators(actuators.config_from_values(self._values))  # errors, faults, drops
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseStamped
@@ -183,6 +186,7 @@ class PlantNode(Node):
             self.plant = Plant(self.config)
             self.sensor = Sensor(sensor_config_from_values(proposed))
             self._ideal_sensor = self.sensor.config.ideal
+            self.actuators = actuators.Actuators(actuators.config_from_values(proposed))
         return SetParametersResult(successful=True)
 
     # --- run control ----------------------------------------------------------------------------
@@ -225,7 +229,8 @@ class PlantNode(Node):
         if stamp_ns > self.plant.t_ns:
             self._reject(f"command stamped {stamp_ns * 1e-9:.3f} s is ahead of the plant time {self.plant.t:.3f} s")
             return
-        self.u_hold = cmd.u
+        if self.actuators.accept():  # a dropped command (fault model): the plant holds the last one
+            self.u_hold = cmd.u
         self.missed_commands = 0
         self.last_error = ""  # a valid command on time: earlier warnings are over (their counters remain)
         if self.running and not self.done:
@@ -260,7 +265,7 @@ class PlantNode(Node):
 
     def _step(self) -> None:
         try:
-            applied, mask = self.plant.advance(self.u_hold)
+            applied, mask = self.plant.advance(self.actuators.apply(self.plant.t, self.u_hold))
         except FloatingPointError as exc:
             self.done = True
             self.last_error = str(exc)
