@@ -27,13 +27,14 @@ def _args(**kw) -> argparse.Namespace:
     return args
 
 
-def experiments(out_dir: Path | None, progress) -> dict:
+def experiments(out_dir: Path | None, progress, plant_model: str = "coupled") -> dict:
+    """E1-E3 with the plant integrating `plant_model` (beads: the truth plant, plus the tension-floor plan)."""
     runs = {}
 
     def run(name, **kw):
         bag = out_dir / f"{name}.mcap" if out_dir else None
-        progress(f"{name}: {kw}")
-        runs[name] = sil.run(_args(bag=bag, **kw))
+        progress(f"{name}: {kw} on the {plant_model} plant")
+        runs[name] = sil.run(_args(bag=bag, plant_model=plant_model, quiet=True, **kw))
         return runs[name]
 
     e1_rod = run("e1_rod_plan", model="rod", controller="attitude-only")
@@ -53,11 +54,24 @@ def experiments(out_dir: Path | None, progress) -> dict:
         "e3_fuel_reduction_percent": 100.0 * (traditional - proposed) / traditional if traditional else None,
         "e3_final_error_C_traditional_m": e3_trad["final_error_C_m"],
         "e3_plan_fuel_proposed_Ns": e2["plan_fuel"], "e3_plan_fuel_traditional_Ns": e3_trad["plan_fuel"],
+        "plant_model": plant_model,
         "plans": {k: v["plan"] for k, v in runs.items()},
         "chapter": CHAPTER,
         "runs": runs,
     }
+    if plant_model == "beads":
+        run("tension_floor", model="coupled", controller="coordinated", deviation=True, min_tension=0.01)
+        result["tension_floor"] = {name: _tether_row(runs[name]) for name in ("e2_closed_loop", "tension_floor")}
+    result["tether"] = {name: _tether_row(r) for name, r in runs.items()}
     return result
+
+
+def _tether_row(r: dict) -> dict:
+    t = r.get("tether", {})
+    return {"final_error_C_m": r["final_error_C_m"], "fuel_total_Ns": r["fuel"]["total"],
+            "slack_percent": r.get("slack_percent"), "max_bow_m": t.get("max_bow_m", 0.0),
+            "final_paid_out_m": t.get("final_paid_out_m"), "final_chord_PC_m": t.get("final_chord_PC_m"),
+            "min_tension_C_N": r.get("min_tether_tension_N")}
 
 
 def format_table(r: dict) -> str:
@@ -76,6 +90,13 @@ def format_table(r: dict) -> str:
     for label in ("proposed", "traditional"):
         f = r[f"e3_fuel_{label}_Ns"]
         lines.append(f"  {label}: F_Bx {f['F_Bx']:.3f}, F_Bz {f['F_Bz']:.3f}, F_M {f['F_M']:.3f} N s")
+    lines.append(f"plant: {r.get('plant_model', 'coupled')}")
+    for name, row in r.get("tether", {}).items():
+        bow = row["max_bow_m"] or 0.0
+        paid = row["final_paid_out_m"]
+        lines.append(f"  {name}: C {row['final_error_C_m']:.3f} m, fuel {row['fuel_total_Ns']:.1f} N s, slack "
+                     f"{(row['slack_percent'] or 0.0):.1f} %, max bow {bow:.1f} m"
+                     + (f", paid out {paid:.0f} m for |PC| {row['final_chord_PC_m']:.0f} m" if paid else ""))
     return "\n".join(lines)
 
 
@@ -83,6 +104,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="tsr-reproduce", description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=None, help="directory for bags and results.json")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plant-model", default="coupled", choices=sil.PLANT_MODELS,
+                   help="plant for every experiment (beads: the truth plant, adds the tension-floor plan)")
     args = p.parse_args(argv)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
@@ -91,7 +114,7 @@ def main(argv=None) -> int:
         print(f"[tsr-reproduce] {msg}", file=sys.stderr, flush=True)
 
     try:
-        result = experiments(args.out, progress)
+        result = experiments(args.out, progress, args.plant_model)
     except (RuntimeError, TimeoutError) as exc:
         print(f"tsr-reproduce: {exc}", file=sys.stderr)
         return 1
