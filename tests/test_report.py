@@ -190,3 +190,43 @@ def test_a_run_that_never_settles_gives_null_not_nan(tmp_path):
     with pytest.raises(ValueError):
         json.dumps({"x": float("nan")}, allow_nan=False)
     assert report.to_json({"a": [float("inf"), np.float64(1.5), np.int64(2)]}) == '{"a": [null, 1.5, 2]}'
+
+
+def test_truth_preferred_and_tether_figure_from_a_truth_plant_bag(tmp_path):
+    """With /tsr/truth/state the metrics use the truth (the state topic is a measurement); the deployer's
+    state and the tether marker give the tension / length figure and the tether shapes on the path."""
+    from geometry_msgs.msg import Point
+    from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import Marker
+
+    path = tmp_path / "truth.mcap"
+    traj = plan()
+    noise = np.array([5.0, 0.0, 0.01, 0.0, 0.0, 0.0])  # a grossly biased "sensor"
+    with bag.BagWriter(path) as w:
+        w.add_topic(T.TRAJECTORY, "trajectory_msgs/msg/JointTrajectory", T.TRAJECTORY_QOS)
+        w.write(T.TRAJECTORY, None, serialize(traj.to_msg()), int(1e9))
+        for k in range(N):
+            t = T0 + k * DT
+            x = traj.sample(t - T0)[0] + OFFSET
+            ns = int(round(t * 1e9)) + int(2e9)
+            w.write(T.STATE, JS, serialize(views.State(t, x + noise).to_msg()), ns)
+            w.write(T.TRUTH_STATE, JS, serialize(views.State(t, x).to_msg()), ns + 1)
+            w.write(T.COMMAND, JS, serialize(views.Command(t, inputs(k)).to_msg()), ns + 1000)
+            dep = JointState(name=["l0"], position=[x[0] + 0.1 * k], velocity=[x[1]], effort=[0.01 * k])
+            dep.header.stamp = views.seconds_to_stamp(t)
+            w.write(T.DEPLOYER_STATE, JS, serialize(dep), ns + 2000)
+            marker = Marker()
+            marker.header.stamp = views.seconds_to_stamp(t)
+            c = (x[0] * math.cos(x[2]), -x[0] * math.sin(x[2]))
+            marker.points = [Point(), Point(x=c[0] / 2, z=c[1] / 2 - 3.0), Point(x=c[0], z=c[1]),
+                             Point(x=c[0] + 0.3, z=c[1])]
+            w.write(T.TETHER_MARKER, "visualization_msgs/msg/Marker", serialize(marker), ns + 3000)
+    summary, run = report.report(path)
+    assert run.state_topic == T.TRUTH_STATE
+    assert summary["final_error_C_m"] == pytest.approx(expected()["C"], rel=1e-9)
+    assert run.deployer.shape == (N, 4) and run.deployer[-1, 3] == pytest.approx(0.01 * (N - 1))
+    assert len(run.tether_shapes) == N and run.tether_shapes[0][1].shape == (3, 2)  # P, bead, C (B dropped)
+    snaps = report._snapshots(run.tether_shapes, every_s=2.0)
+    assert [round(t, 1) for t, _ in snaps] == [2.0, 4.0, 6.0, 8.0, 10.0, 12.0]
+    paths = report.make_figures(run, tmp_path / "fig")
+    assert (tmp_path / "fig" / report.TETHER_FIGURE) in paths

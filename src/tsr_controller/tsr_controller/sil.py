@@ -343,7 +343,7 @@ def run(args) -> dict:
         nodes.append(runner)
         executor.add_node(runner)
         check_graph_is_free(loop, runner, args.graph_check)
-        mon = Monitor(runner, 1.0 / args.rate)
+        mon = Monitor(runner, 1.0 / args.rate, truth=any(k.startswith("sensor_") for k in args.plant_overrides))
         if args.bag:
             from tsr_msgs_py.recorder_node import BagRecorder
             args.bag.parent.mkdir(parents=True, exist_ok=True)

@@ -59,7 +59,7 @@ class StampedStream:
 class Monitor:
     """Collects states, applied inputs, the trajectory and the status topics from the graph."""
 
-    def __init__(self, node, period_s: float):
+    def __init__(self, node, period_s: float, truth: bool = False):
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         from trajectory_msgs.msg import JointTrajectory
@@ -79,6 +79,10 @@ class Monitor:
         # as deep as the publishers' history: a runner stalled for a while catches up without loss
         node.create_subscription(JointState, topics.STATE, self._on_state, topics.STATE_QOS)
         node.create_subscription(JointState, topics.APPLIED_COMMAND, self._on_applied, topics.COMMAND_QOS)
+        # with a non-ideal sensor /tsr/state is a measurement: the metrics take the truth
+        self.truth = StampedStream(self.period_ns) if truth else None
+        if truth:
+            node.create_subscription(JointState, topics.TRUTH_STATE, self._on_truth, topics.STATE_QOS)
         node.create_subscription(JointTrajectory, topics.TRAJECTORY, self._on_traj, topics.TRAJECTORY_QOS)
         node.create_subscription(DiagnosticArray, topics.PLANT_STATUS, self._guard(self._on_plant_status),
                                  topics.STATUS_QOS)
@@ -122,6 +126,10 @@ class Monitor:
         from tsr_msgs_py.views import State
         self._on_stamped(self.states, msg, State.from_msg, "state")
 
+    def _on_truth(self, msg):
+        from tsr_msgs_py.views import State
+        self._on_stamped(self.truth, msg, State.from_msg, "true state")
+
     def _on_applied(self, msg):
         from tsr_msgs_py.views import Command
         self._on_stamped(self.applied, msg, Command.from_msg, "applied command")
@@ -157,8 +165,9 @@ class Monitor:
 
     def aligned(self) -> tuple[np.ndarray, np.ndarray]:
         """States at k = 0..K and the inputs applied over [t_k, t_k+1), on the periods where both exist."""
-        ks = sorted(self.states.by_k)
-        states = np.array([self.states.by_k[k] for k in ks])
+        source = self.truth if self.truth is not None and len(self.truth) else self.states
+        ks = sorted(source.by_k)
+        states = np.array([source.by_k[k] for k in ks])
         last = ks[-1] if ks else -1
         rows = [k for k in ks if k < last and k in self.applied.by_k]
         applied = np.array([self.applied.by_k[k] for k in rows]) if rows else np.zeros((0, 5))
@@ -206,6 +215,7 @@ def summarize(mon: Monitor, d: float, wall_s: float, args, plant_variant: str) -
         "trajectories_rejected": mon.rejected_trajectories, "listener_errors": mon.listener_errors,
     }
     out["steps"] = max(0, len(states) - 1)
+    out["metrics_from"] = "truth" if mon.truth is not None and len(mon.truth) else "state"
     return out
 
 

@@ -29,6 +29,7 @@ DEFAULT_D_M = 0.3  # C to robot centre B [m] (model.Params default)
 THRUSTER_NAMES = metrics.THRUSTERS  # ("F_Bx", "F_Bz", "F_M")
 INPUT_LABELS = ("deploy acceleration $\\ddot l_0$ [m/s$^2$]", "$F_{Bx}$ [N]", "$F_{Bz}$ [N]", "$F_M$ [N]")
 FIGURES = ("fig_5_3_path.png", "fig_5_4_controls.png", "fig_5_5_fuel.png", "fig_5_6_states.png")
+TETHER_FIGURE = "fig_tether.png"  # when the bag has the deployer's state (tension at P, paid-out vs |PC|)
 
 
 # --- pure functions on arrays (reusable by tsr-sil) --------------------------------------------
@@ -79,6 +80,9 @@ class Run:
     truncated: bool
     invalid: dict = dataclasses.field(default_factory=dict)  # topic -> messages skipped (undecodable / invalid)
     first_invalid: dict = dataclasses.field(default_factory=dict)  # topic -> why the first one was skipped
+    state_topic: str = T.STATE  # the truth when the bag has it (then /tsr/state is a measurement)
+    tether_shapes: list = dataclasses.field(default_factory=list)  # (t, (M, 2) x, z of P, beads..., C)
+    deployer: np.ndarray | None = None  # (K, 4): t, paid-out length [m], its rate [m/s], tension at the reel [N]
 
 
 def load_run(path, input_topic: str | None = None) -> Run:
@@ -91,7 +95,12 @@ def load_run(path, input_topic: str | None = None) -> Run:
     inputs: dict[str, list] = {T.COMMAND: [], **({applied: []} if applied else {})}
     traj = None
     counts: dict[str, int] = {}
-    wanted = [T.STATE, T.TRAJECTORY, *inputs]
+    truth_topic = getattr(T, "TRUTH_STATE", None)
+    deployer_topic = getattr(T, "DEPLOYER_STATE", None)
+    truths: list = []
+    shapes: list = []
+    deployer: list = []
+    wanted = [T.STATE, T.TRAJECTORY, *inputs, *[x for x in (truth_topic, deployer_topic, T.TETHER_MARKER) if x]]
     invalid: dict[str, int] = {}
     first_invalid: dict[str, str] = {}
     for m in reader.messages(wanted):
@@ -101,6 +110,18 @@ def load_run(path, input_topic: str | None = None) -> Run:
             if m.topic == T.STATE:
                 s = State.from_msg(msg)
                 states.append(np.concatenate([[s.t], s.x]))
+            elif m.topic == truth_topic:
+                s = State.from_msg(msg)
+                truths.append(np.concatenate([[s.t], s.x]))
+            elif m.topic == deployer_topic:
+                vals = [msg.position[0], msg.velocity[0], msg.effort[0]]
+                if not all(math.isfinite(v) for v in vals):
+                    raise ValueError(f"deployer state not finite: {vals}")
+                deployer.append([msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, *vals])
+            elif m.topic == T.TETHER_MARKER:
+                pts = np.array([[p.x, p.z] for p in msg.points])
+                if len(pts) >= 3:  # P, ..., C, B: keep the line P ... C
+                    shapes.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, pts[:-1]))
             elif m.topic == T.TRAJECTORY:
                 traj = Trajectory.from_msg(msg)
             else:
@@ -113,6 +134,9 @@ def load_run(path, input_topic: str | None = None) -> Run:
             if m.topic not in first_invalid:
                 why = exc if isinstance(exc, ValidationError) else f"{type(exc).__name__}: {exc}"
                 first_invalid[m.topic] = f"log time {m.log_time_ns} ns: {' '.join(str(why).split())}"
+    state_topic = T.STATE
+    if len(truths) >= 2:
+        states, state_topic = truths, truth_topic
     if len(states) < 2:
         raise BagError(f"{path}: needs at least 2 messages on {T.STATE}, found {len(states)}")
     if input_topic is None:
@@ -122,8 +146,9 @@ def load_run(path, input_topic: str | None = None) -> Run:
     st = np.array(sorted(states, key=lambda r: r[0]))
     ins = np.array(sorted(inputs[input_topic], key=lambda r: r[0])).reshape(-1, 5)
     u = hold_inputs(st[:, 0], ins[:, 0], ins[:, 1:])
+    dep = np.array(sorted(deployer)) if deployer else None
     return Run(st[:, 0], st[:, 1:], ins[:, 0], ins[:, 1:], u, input_topic, traj, counts, reader.truncated, invalid,
-               first_invalid)
+               first_invalid, state_topic, sorted(shapes, key=lambda s: s[0]), dep)
 
 
 def report(path, d: float = DEFAULT_D_M, input_topic: str | None = None) -> tuple[dict, Run]:
@@ -183,6 +208,10 @@ def make_figures(run: Run, out_dir, d: float = DEFAULT_D_M, capture_xz=metrics.C
         ax.plot(cs[:, 0], cs[:, 1], "--", color="0.5", lw=1.5, label="planned C")
     ax.plot(c[:, 0], c[:, 1], color="C0", lw=1.8, label="tether end C")
     ax.plot(b[:, 0], b[:, 1], color="C1", lw=1.0, alpha=0.8, label="robot centre B")
+    shapes = _snapshots(run.tether_shapes, every_s=20.0)
+    for i, (ts_, pts) in enumerate(shapes):  # the real line (beads plant): shape every ~20 s
+        ax.plot(pts[:, 0], pts[:, 1], "-", color="0.55", lw=0.8, alpha=0.9,
+                label="tether every 20 s" if i == 0 else None)
     ax.plot([0], [0], "ks", ms=6, label="platform P (origin)")
     ax.plot([capture_xz[0]], [capture_xz[1]], "r*", ms=14, label="capture point")
     ax.plot([c[-1, 0]], [c[-1, 1]], "o", color="C0", ms=5)
@@ -274,7 +303,36 @@ def make_figures(run: Run, out_dir, d: float = DEFAULT_D_M, capture_xz=metrics.C
     axes[-1, 0].set_xlabel("time t [s]")
     axes[-1, 1].set_xlabel("time t [s]")
     save(fig, FIGURES[3])
+
+    if run.deployer is not None and len(run.deployer) > 1:  # tension at the reel, paid-out vs |PC|
+        dep = run.deployer
+        fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.0), sharex=True)
+        axes[0].plot(dep[:, 0], dep[:, 3], color="C2", lw=1.0, label="tension at the reel P")
+        axes[0].axhline(0.0, color="0.5", lw=0.8)
+        axes[0].set_ylabel("tension [N]")
+        axes[0].set_title("Tether tension and length")
+        axes[0].legend(loc="best", fontsize=8)
+        axes[0].grid(True, alpha=0.3)
+        axes[1].plot(dep[:, 0], dep[:, 1], color="C0", lw=1.2, label="paid out l0 (deployer)")
+        axes[1].plot(t, x[:, 0], "--", color="C1", lw=1.2, label="|PC| (what the range sensor sees)")
+        axes[1].set_ylabel("length [m]")
+        axes[1].set_xlabel("time t [s]")
+        axes[1].legend(loc="best", fontsize=8)
+        axes[1].grid(True, alpha=0.3)
+        save(fig, TETHER_FIGURE)
     return paths
+
+
+def _snapshots(shapes: list, every_s: float) -> list:
+    """One tether shape per `every_s` of simulated time (the first at or after each multiple), and the last."""
+    out, next_t = [], 0.0
+    for t, pts in shapes:
+        if t >= next_t and len(pts) > 2:
+            out.append((t, pts))
+            next_t = (math.floor(t / every_s) + 1) * every_s
+    if shapes and len(shapes[-1][1]) > 2 and (not out or out[-1][0] != shapes[-1][0]):
+        out.append(shapes[-1])
+    return out
 
 
 def format_summary(s: dict) -> str:
