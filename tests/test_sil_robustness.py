@@ -311,3 +311,11 @@ def test_a_runner_stopped_for_a_second_loses_no_state_and_finishes(env, saved_pl
     assert proc.returncode == 0, out[-2000:]
     s = json.loads(next(line for line in out.splitlines() if line.startswith("{")))
     assert s["steps"] == 4600 and s["stream"]["states_missing"] == 0 and s["stream"]["applied_received"] == 4600
+
+
+def test_tsr_reproduce_refuses_an_unwritable_out_dir_in_one_line(tmp_path):
+    (tmp_path / "file").write_text("x")
+    res = subprocess.run([str(Path(sys.executable).with_name("tsr-reproduce")), "--out", str(tmp_path / "file" / "d")],
+                         capture_output=True, text=True, timeout=60)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "--out" in lines[0] and "Traceback" not in res.stderr

@@ -108,16 +108,26 @@ def main(argv=None) -> int:
                    help="plant for every experiment (beads: the truth plant, adds the tension-floor plan)")
     args = p.parse_args(argv)
     if args.out:
-        args.out.mkdir(parents=True, exist_ok=True)
+        try:
+            args.out.mkdir(parents=True, exist_ok=True)
+            probe = args.out / ".tsr-reproduce-write-test"
+            probe.write_text("")
+            probe.unlink()
+        except OSError as exc:
+            print(f"tsr-reproduce: --out {args.out}: cannot write there ({exc.strerror or exc})", file=sys.stderr)
+            return 2
 
     def progress(msg):
         print(f"[tsr-reproduce] {msg}", file=sys.stderr, flush=True)
 
     try:
         result = experiments(args.out, progress, args.plant_model)
-    except (RuntimeError, TimeoutError) as exc:
+    except (RuntimeError, TimeoutError) as exc:  # a failed run (ChildDied is a RuntimeError)
         print(f"tsr-reproduce: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("tsr-reproduce: interrupted", file=sys.stderr)
+        return 130
     if args.out:
         (args.out / "results.json").write_text(json.dumps(result, indent=2))
     if args.json:
