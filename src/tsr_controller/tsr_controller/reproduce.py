@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -75,9 +76,10 @@ def _tether_row(r: dict) -> dict:
 
 
 def format_table(r: dict) -> str:
+    plant = r.get("plant_model", "coupled")
     rows = [
-        ("E1 rod plan on coupled plant, final error of C [m]", r["e1_rod_plan_final_error_m"], "174"),
-        ("E1 coupled plan on coupled plant, final error of C [m]", r["e1_coupled_plan_final_error_m"], "3.34"),
+        (f"E1 rod plan on {plant} plant, final error of C [m]", r["e1_rod_plan_final_error_m"], "174"),
+        (f"E1 coupled plan on {plant} plant, final error of C [m]", r["e1_coupled_plan_final_error_m"], "3.34"),
         ("E2 closed loop from deviations, final error of C [m]", r["e2_final_error_C_m"], "small"),
         ("E2 settling time (C within 0.05 m of plan) [s]", r["e2_settling_time_s"], "fast"),
         ("E3 fuel, proposed (coupled plan, coordinated) [N s]", r["e3_fuel_total_proposed_Ns"], "-"),
@@ -86,7 +88,8 @@ def format_table(r: dict) -> str:
     ]
     width = max(len(r[0]) for r in rows)
     lines = [f"{'experiment'.ljust(width)}  {'here':>10}  chapter"]
-    lines += [f"{name.ljust(width)}  {value:10.3f}  {chap}" for name, value, chap in rows]
+    lines += [f"{name.ljust(width)}  {value:10.3f}  {chap}" if isinstance(value, (int, float)) and math.isfinite(value)
+              else f"{name.ljust(width)}  {'never':>10}  {chap}" for name, value, chap in rows]
     for label in ("proposed", "traditional"):
         f = r[f"e3_fuel_{label}_Ns"]
         lines.append(f"  {label}: F_Bx {f['F_Bx']:.3f}, F_Bz {f['F_Bz']:.3f}, F_M {f['F_M']:.3f} N s")
