@@ -71,6 +71,7 @@ def test_cost_setting_is_validated():
     assert (ocp.PlannerConfig().max_intervals, ocp.PlannerConfig().max_wall_time_s) == (120, 20.0)
     assert (ocp.PlannerConfig(cost="fuel").max_intervals, ocp.PlannerConfig(cost="fuel").max_wall_time_s) == (400, 120.0)
     assert ocp.PlannerConfig(cost="fuel", max_intervals=50, max_wall_time_s=5.0).max_intervals == 50
+    assert (ocp.PlannerConfig().max_refinements, ocp.PlannerConfig(cost="fuel").max_refinements) == (10, 20)
     with pytest.raises(ocp.PlannerConfigError):
         ocp.PlannerConfig(model=models.double_integrator(), min_tether_tension_N=0.0)  # no tether there
 

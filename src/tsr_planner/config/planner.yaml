@@ -18,7 +18,7 @@ planner:
     mesh_degree: 5
     degree_max: 10
     mesh_tolerance: 1.0e-5       # max relative state error per interval
-    max_refinements: 10
+    max_refinements: 10          # cost: fuel needs ~20 (and max_wall_time_s ~120)
     max_wall_time_s: 20.0        # s per solve; cost: fuel needs more (~120 s, docs/planner.md)
     min_tether_tension_N: -1.0   # N, tension at C >= this at every collocation point; -1: off (README "Tether tension")
     trajectory_dt_s: 1.0         # published trajectory resampled every 1 s (plus mesh boundaries)

@@ -116,7 +116,7 @@ class PlannerConfig:
     degree_min: int = 3
     degree_max: int = 10
     mesh_tolerance: float = 1e-5  # max relative state error per interval
-    max_refinements: int = 10
+    max_refinements: int | None = None  # None: 10 (energy), 20 (fuel: switches add steps)
     refine_safety: float = 0.1  # refinement aims at refine_safety * mesh_tolerance
     refine_ipopt_tol: float = 1e-8  # IPOPT tolerance on meshes before the last; if looser than ipopt_tol, the
     # accepted mesh is polished to ipopt_tol (measured: no gain here, so off by default)
@@ -153,6 +153,8 @@ class PlannerConfig:
                      "replan_tolerance_factor", "replan_blend_s", "mesh_tolerance", "ipopt_tol", "max_wall_time_s",
                      "cost_scale", "refine_bound_push", "fuel_smoothing_N", "switch_resolution_s"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
+        if self.max_refinements is None:
+            object.__setattr__(self, "max_refinements", 20 if self.cost == "fuel" else 10)
         if self.max_intervals is None:
             object.__setattr__(self, "max_intervals", 400 if self.cost == "fuel" else 120)
         for name in ("mesh_intervals", "mesh_degree", "degree_min", "degree_max", "max_refinements",
