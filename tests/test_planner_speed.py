@@ -74,3 +74,5 @@ def test_shipped_meshes_match_the_default_problems(model):
     mesh = mesh_library.lookup(cfg.problem_key(cfg.tf_s))
     assert mesh is not None and mesh.n_collocation > cfg.initial_mesh().n_collocation
     assert mesh_library.lookup(cfg.replace(tf_s=240.0).problem_key(240.0)) is None  # another problem: no entry
+    # settings of fuel plans do not change an energy plan's problem
+    assert cfg.replace(switch_resolution_s=1.0, fuel_smoothing_N=1e-3).problem_key(230.0) == cfg.problem_key(230.0)

@@ -221,6 +221,8 @@ class PlannerConfig:
     def problem_key(self, tf: float) -> tuple:
         """What determines the accepted mesh of a cold plan (everything but x0 and the speed options)."""
         skip = {"x0", "reuse_mesh", "refine_bound_push", "max_wall_time_s"}  # (params: a frozen dataclass)
+        if self.cost == "energy":  # settings of fuel plans only
+            skip |= {"fuel_smoothing_N", "switch_resolution_s"}
         return tuple((f.name, getattr(self, f.name)) for f in dataclasses.fields(self) if f.name not in skip) + (
             ("tf", round(float(tf), 9)),)
 
