@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--schedule", default="scheduled", choices=["scheduled", "constant"], help="theta gain schedule")
     p.add_argument("--rate", type=float, default=10.0, help="control rate [Hz]")
     p.add_argument("--tf", type=float, default=None, help="fixed final time for the plan [s] (planner default if unset)")
+    p.add_argument("--cost", default="energy", choices=["energy", "fuel"],
+                   help="plan objective: energy (the chapter's int 1/2 sum F^2 dt) or fuel (int sum |F| dt; "
+                        "a fuel plan takes 0.5-2 min)")
     p.add_argument("--min-tension", type=float, default=None,
                    help="plan with tether tension >= this at every node [N] (default: unconstrained, as the chapter)")
     p.add_argument("--plant-param", action="append", default=[], metavar="NAME=VALUE",
@@ -203,7 +206,9 @@ def plant_values(args, tf: float) -> dict:
 
 
 def planner_values(args) -> dict:
-    values = {"model": args.model, "use_sim_time": True}
+    values = {"model": args.model, "use_sim_time": True, "cost": getattr(args, "cost", "energy")}
+    if values["cost"] == "fuel":  # the fuel plan's refinement needs more than the energy plan's defaults
+        values.update(max_wall_time_s=120.0, max_refinements=20)
     if args.min_tension is not None:
         values["min_tether_tension_N"] = float(args.min_tension)
     if args.tf is not None:
