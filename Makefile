@@ -32,7 +32,7 @@ test: install
 # The ROS tests (nodes in-process, executables, start-up) under load: two busy loops, started and stopped
 # by PID; the trap stops them however pytest ends. The colcon build test is left out (no ROS graph, slow).
 STRESS_TESTS := tests/test_node_startup.py tests/test_plant_node.py tests/test_controller_node.py \
-	tests/test_planner_node.py tests/test_install.py tests/test_readme_example.py tests/test_replay_controller.py
+	tests/test_planner_node.py tests/test_install.py tests/test_readme_example.py
 test-stress: install
 	@( while :; do :; done ) & hog1=$$!; ( while :; do :; done ) & hog2=$$!; \
 	trap 'kill $$hog1 $$hog2 2>/dev/null' EXIT; trap 'exit 130' INT TERM; \

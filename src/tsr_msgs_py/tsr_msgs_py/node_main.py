@@ -15,12 +15,15 @@ import re
 import signal
 import sys
 import threading
+import time
 from typing import Callable
 
 EXIT_REFUSED = 2
 EXIT_STOPPED = 0  # a stop signal is a requested stop, also during start-up
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_stop = {"phase": "starting", "received": []}  # starting | spinning | stopping; stop signals received
+STOP_GRACE_S = 2.0  # start-up: time the main thread has to unwind on a stop signal before the process exits
+# phase: starting | spinning | stopping, or "main" (launch: the module's main() has the signals now)
+_stop = {"phase": "starting", "received": []}
 
 
 def _on_stop_signal(signum, _frame) -> None:
@@ -29,16 +32,44 @@ def _on_stop_signal(signum, _frame) -> None:
         raise KeyboardInterrupt  # unwinds the start-up or the spin: exit 0, no traceback
 
 
+def _watch_wakeups(read_fd: int) -> None:
+    """Python runs signal handlers in the main thread only: if a DDS thread takes the signal while the main
+    thread waits in a system call, nothing happens. Python's wakeup fd still gets the signal number, and a
+    stop during start-up then ends the process quietly after STOP_GRACE_S."""
+    while True:
+        try:
+            data = os.read(read_fd, 64)
+        except OSError:
+            data = b""
+        if not data:  # _restore closed the write end
+            os.close(read_fd)
+            return
+        if _stop["phase"] == "starting" and any(b in _STOP_SIGNALS for b in data):
+            time.sleep(STOP_GRACE_S)
+            if _stop["phase"] == "starting":
+                os._exit(EXIT_STOPPED)
+
+
 def _take_stop_signals() -> dict:
-    """Route SIGINT / SIGTERM to _on_stop_signal (main thread only); returns the previous handlers."""
+    """Route SIGINT / SIGTERM to _on_stop_signal and watch the wakeup fd (main thread only); returns what
+    _restore puts back."""
     if threading.current_thread() is not threading.main_thread():
         return {}
-    return {s: signal.signal(s, _on_stop_signal) for s in _STOP_SIGNALS}
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    previous = {"handlers": {s: signal.signal(s, _on_stop_signal) for s in _STOP_SIGNALS},
+                "wakeup_fd": signal.set_wakeup_fd(write_fd), "write_fd": write_fd}
+    threading.Thread(target=_watch_wakeups, args=(read_fd,), name="stop-signal-watch", daemon=True).start()
+    return previous
 
 
 def _restore(previous: dict) -> None:
-    for s, handler in previous.items():
+    if not previous:
+        return
+    for s, handler in previous["handlers"].items():
         signal.signal(s, handler)
+    signal.set_wakeup_fd(previous["wakeup_fd"])
+    os.close(previous["write_fd"])
 
 
 def refuse(program: str, reason: str) -> int:
@@ -209,6 +240,7 @@ def launch(module: str, args: list[str] | None = None) -> int:
         import importlib
 
         main = importlib.import_module(module).main
+        _stop["phase"] = "main"  # spin_node starts its own phases; other mains handle signals themselves
         return main()
     except KeyboardInterrupt:
         return EXIT_STOPPED
