@@ -115,10 +115,29 @@ def config_from_values(v: dict) -> PlantConfig:
                        tether=tether_config_from_values(v))
 
 
+def _preload_type_support() -> None:
+    """Load the message and service type supports the node (and rclpy's parameter services) use; they take
+    ~0.5 s of imports that would otherwise run after the node has joined the graph."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    from rcl_interfaces import msg as rcl_msg, srv as rcl_srv
+    from rclpy.type_support import check_for_type_support
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+    from visualization_msgs.msg import Marker
+
+    for t in (DiagnosticArray, PoseStamped, ClockMsg, JointState, Trigger, Marker, rcl_msg.ParameterEvent,
+              rcl_srv.DescribeParameters, rcl_srv.GetParameters, rcl_srv.GetParameterTypes, rcl_srv.ListParameters,
+              rcl_srv.SetParameters, rcl_srv.SetParametersAtomically):
+        check_for_type_support(t)
+
+
 class PlantNode(Node):
     """Publishes /clock and the state every control period; steps on commands (lockstep) or a timer."""
 
     def __init__(self, name: str = "plant", **kwargs):
+        _preload_type_support()  # before the node is visible: the rest of the start-up is then short
         super().__init__(name, **kwargs)
         self._values = declare_parameters(self, PARAMS)
         self.config = config_from_values(self._values)  # defaults and overrides must be valid
