@@ -41,6 +41,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from .integrator import BufferedFunction as Buffered
 from .model import ModelError, Params
 
 BETA = 5.0 / 14.0  # reel node's share of the reel segment's mass (angular-momentum-exact splits)
@@ -175,20 +176,18 @@ def _substep_exprs(k: int, s, q):
     # segments i = 0..k: node i -> node i+1
     n_seg = k + 1
     taus, ells, big_l, a_coef, b_coef, g_star = [], [], [], [], [], []
+    l_nom = q[oq + 15]
     for i in range(n_seg):
         sv = nodes_r[i + 1] - nodes_r[i]
         ell = ca.sqrt(ca.dot(sv, sv))
         tau = sv / ell
-        seg_l = l_r_new if i == 0 else None
         taus.append(tau)
         ells.append(ell)
-        big_l.append(seg_l)
         g_star.append(ca.dot(tau, nodes_v[i + 1] - nodes_v[i]))
-    l_nom = q[oq + 15]
     for i in range(n_seg):
         seg_l = l_r_new if i == 0 else l_nom
         l_dot = ld0_new if i == 0 else 0.0
-        big_l[i] = seg_l
+        big_l.append(seg_l)
         # T+ = EA [eps_{n+1} + alpha eps_dot_{n+1}] = a + b g+, linear in the stretch rate g+ along tau:
         #   eps_{n+1} = (ell + h g+)/L+ - 1,  eps_dot_{n+1} = g+/L+ - (ell + h g+) L_dot/L+^2
         a_coef.append(ea * (ells[i] / seg_l - 1 - alpha * ells[i] * l_dot / seg_l**2))
@@ -285,19 +284,6 @@ def period_function(k: int, substeps: int) -> ca.Function:
 
 
 # ------------------------------------------------------------------------------------------------
-class Buffered:
-    def __init__(self, fn: ca.Function, n_in: int, n_out: int):
-        self.inputs, self.outputs = np.zeros(n_in), np.zeros(n_out)
-        self._fn = fn
-        self._buf, self._eval = fn.buffer()
-        self._buf.set_arg(0, memoryview(self.inputs))
-        self._buf.set_res(0, memoryview(self.outputs))
-
-    def __call__(self):
-        self._eval()
-        return self.outputs
-
-
 def _cross2(a, b) -> float:
     return float(a[0] * b[1] - a[1] * b[0])
 
