@@ -394,7 +394,9 @@ class PlantNode(Node):
             b = plant.beads
             msg.position, msg.velocity, msg.effort = [b.paid_out_length], [b.l0_dot], [float(b.tension[0])]
         else:
-            msg.position, msg.velocity, msg.effort = [float(plant.x[0])], [float(plant.x[1])], [float(plant.tension)]
+            rep = plant.tether_state()  # straight tether: paid out = |PC|, tension just outside P
+            msg.position, msg.velocity, msg.effort = ([rep["paid_out_length_m"]], [rep["paid_out_rate_mps"]],
+                                                      [rep["tension_P_N"]])
         self.deployer_pub.publish(msg)
 
 
