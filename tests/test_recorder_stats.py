@@ -1,8 +1,7 @@
-"""Loss detection of the recorder: the pure core (recorder_stats), without ROS."""
+"""Loss detection of the recorder: the pure core (recorder_stats; no node, the CDR inputs come from rclpy serialization)."""
 import json
 
 import numpy as np
-import pytest
 
 from tsr_msgs_py import views
 from tsr_msgs_py.recorder_stats import (METADATA_NAME, RecorderStats, SequenceGaps, cdr_stamp_ns, grid_gaps,
