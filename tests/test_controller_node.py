@@ -55,9 +55,9 @@ def test_safe_command_before_trajectory_then_tracking_then_hold(ros_context):
     cmd = send_state(ex, io, 10.0, ref.x[100])
     assert ctrl.mode == "tracking" and cmd.t == 10.0
     np.testing.assert_allclose(cmd.u, ref.sample(10.05)[1], atol=1e-9)  # on the reference: u* at mid-period
-    x = ref.x[100].copy()
+    x = ref.sample(10.1)[0].copy()  # a new stamp: a state at or before the last answered one is ignored
     x[2] += 0.01
-    assert not np.allclose(send_state(ex, io, 10.0, x).u, ref.u[100])
+    assert not np.allclose(send_state(ex, io, 10.1, x).u, ref.sample(10.15)[1])
     send_state(ex, io, 31.0, ref.x[-1])
     assert ctrl.mode == "holding_final"
     ex.shutdown()
