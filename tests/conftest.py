@@ -80,3 +80,20 @@ def spin_until(executor, predicate, timeout_s=DEFAULT_TIMEOUT_S):
             return False
         executor.spin_once(timeout_sec=0.01)
     return True
+
+
+@pytest.fixture(scope="session")
+def reference_plan(tmp_path_factory):
+    """The chapter plan of the reference bag, saved as `tsr-sil --plan` reads it (no planning in the test)."""
+    from pathlib import Path
+
+    from tsr_msgs_py import topics
+    from tsr_msgs_py.bag import BagReader, decode
+    from tsr_msgs_py.views import Trajectory
+
+    bag = Path(__file__).resolve().parents[1] / "bags" / "chapter_closed_loop.mcap"
+    msg = next(decode(m) for m in BagReader(bag).messages([topics.TRAJECTORY]))
+    path = tmp_path_factory.mktemp("plan") / "plan.npz"
+    Trajectory.from_msg(msg).save(path)
+    return path
+

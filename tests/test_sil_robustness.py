@@ -42,12 +42,9 @@ def env():
                 proc.wait()
 
 
-@pytest.fixture(scope="module")
-def saved_plan(tmp_path_factory):
-    msg = next(decode(m) for m in BagReader(BAG).messages([topics.TRAJECTORY]))
-    path = tmp_path_factory.mktemp("plan") / "plan.npz"
-    Trajectory.from_msg(msg).save(path)
-    return path
+@pytest.fixture
+def saved_plan(reference_plan):
+    return reference_plan
 
 
 def children_of(pid: int) -> list[int]:

@@ -15,12 +15,9 @@ from tsr_msgs_py.views import Trajectory
 BAG = Path(__file__).resolve().parents[1] / "bags" / "chapter_closed_loop.mcap"
 
 
-@pytest.fixture(scope="module")
-def saved_plan(tmp_path_factory):
-    msg = next(decode(m) for m in BagReader(BAG).messages([topics.TRAJECTORY]))
-    path = tmp_path_factory.mktemp("plan") / "plan.npz"
-    Trajectory.from_msg(msg).save(path)
-    return path
+@pytest.fixture
+def saved_plan(reference_plan):
+    return reference_plan
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

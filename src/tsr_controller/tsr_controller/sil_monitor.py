@@ -6,9 +6,9 @@ kept by their period index k (stamp = k * control period), so extra messages nev
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from tsr_msgs_py.metrics import json_safe  # noqa: F401  (strict JSON of the summary: NaN -> null)
 
 # stamps within this of the grid count as on it (seconds_to_stamp rounds to the nanosecond)
 GRID_TOLERANCE_NS = 1000
@@ -217,18 +217,3 @@ def summarize(mon: Monitor, d: float, wall_s: float, args, plant_variant: str) -
     out["steps"] = max(0, len(states) - 1)
     out["metrics_from"] = "truth" if mon.truth is not None and len(mon.truth) else "state"
     return out
-
-
-def json_safe(value):
-    """The summary as strict JSON: NaN and infinities become null."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        return json_safe(value.item())
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    return value

@@ -77,15 +77,9 @@ def _progress(entry: dict) -> None:
 
 
 def _clean(obj):
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _clean(obj.item())
-    return obj
+    """Strict JSON: non-finite floats as null (tsr_msgs_py.metrics, shared with tsr-sil and tsr-report)."""
+    from tsr_msgs_py.metrics import json_safe
+    return json_safe(obj)
 
 
 def _check_numbers(args) -> None:
