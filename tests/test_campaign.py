@@ -354,13 +354,29 @@ def test_replay_argv_passes_every_dispersed_value_as_a_plant_parameter(small_fil
 
 
 @pytest.mark.skipif(not campaign.sil_has_plant_param(), reason="tsr-sil --plant-param not integrated yet")
-def test_replay_through_the_ros_sil_reproduces_the_campaign_row(small_file, reference_rows, tmp_path):
+def test_replay_through_the_ros_sil_reproduces_the_campaign_row(tmp_path, capsys):
+    """The integrated plant node applies the same actuator model: the replayed run is the campaign's run (no
+    sensor noise here, so the SIL's summary, computed on /tsr/state, is computed on the true state)."""
     from tsr_msgs_py.bag import BagReader
+    data = {"name": "replay", "deviation": True, "runs": 2, "seed": 5,
+            "dispersions": {"m_B": {"dist": "normal", "mean": 2.0, "std": 0.04},
+                            "l0": {"dist": "normal", "mean": 1.0, "std": 0.02},
+                            "theta_dot0": {"dist": "uniform", "low": -0.001, "high": 0.001},
+                            "thrust_scale_F_Bz": {"dist": "normal", "mean": 1.0, "std": 0.03},
+                            "misalignment_F_Bx": {"dist": "normal", "mean": 0.0, "std": 0.01},
+                            "deploy_accel_bias": {"dist": "normal", "mean": 0.0, "std": 0.001},
+                            "command_drop": 0.02, "fault_thruster": "F_M", "fault_mode": "scale",
+                            "fault_value": 0.5, "fault_start_s": 20.0, "fault_duration_s": 10.0}}
     out = tmp_path / "out"
-    assert campaign.main([str(small_file), "--workers", "0", "--out", str(out), "--runs", "2", "--json"]) == 0
+    assert campaign.main([str(write(tmp_path, data)), "--workers", "0", "--out", str(out), "--json"]) == 0
+    row = rows(out)[1]
+    capsys.readouterr()
     bag = tmp_path / "run.mcap"
     assert campaign.main(["replay", "1", "--out", str(out), "--bag", str(bag), "--json"]) == 0
-    assert sum(1 for _ in BagReader(bag).messages(["/tsr/state"])) > 10
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert sum(1 for _ in BagReader(bag).messages(["/tsr/state"])) == row["steps"] + 1
+    assert summary["final_error_C_m"] == row["final_error_C_m"]
+    assert summary["fuel"]["total"] == row["fuel_total"] and summary["fuel"]["J"] == row["J"]
 
 
 @pytest.mark.skipif("beads" not in campaign.plant_variants(), reason="truth plant (beads) not in this build yet")

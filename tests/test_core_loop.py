@@ -204,3 +204,40 @@ def test_a_campaign_with_every_dispersion_fixed_at_nominal_reproduces_tsr_sil_de
         assert row["max_error_theta"] == summary["max_error_theta"] and row["max_error_l"] == summary["max_error_l"]
         assert row["min_tension_N"] == summary["min_tether_tension_N"]
         assert row["steps"] == summary["steps"]
+
+
+def _integrated():
+    """tsr-sil --plant-param and a plant node that declares the sensor and actuator parameters."""
+    from tsr_controller import campaign
+    from tsr_plant import plant_node
+    declared = {p.name for p in plant_node.PARAMS}
+    return campaign.sil_has_plant_param() and {"sensor_noise_std", "sensor_seed", "actuator_thrust_scale",
+                                                "command_drop_probability", "fault_thruster"} <= declared
+
+
+@pytest.mark.skipif(not _integrated(), reason="plant node without the sensor/actuator parameters or tsr-sil "
+                    "without --plant-param (pending integration)")
+def test_core_loop_equals_the_ros_sil_with_sensor_noise_latency_actuator_errors_and_drops(saved_plan, tmp_path):
+    from tsr_controller import campaign
+    from tsr_msgs_py import topics
+    from tsr_msgs_py.bag import BagReader, decode
+    from tsr_msgs_py.views import State, Trajectory
+
+    params = {"sensor_noise_std": [0.005, 0.001, 1e-5, 1e-6, 2e-4, 5e-5], "sensor_bias": [0.0, 0.0, 1e-5, 0.0, 1e-4, 0.0],
+              "sensor_latency_periods": 1, "sensor_seed": 42, "actuator_thrust_scale": [1.02, 0.97, 1.01],
+              "actuator_misalignment_rad": [0.005, -0.004], "deploy_accel_bias_mps2": 0.0005,
+              "command_drop_probability": 0.03, "actuator_seed": 7, "fault_thruster": "F_Bz", "fault_mode": "scale",
+              "fault_value": 0.5, "fault_start_s": 30.0, "fault_end_s": 40.0, "m_B": 2.05}
+    bag = tmp_path / "sil.mcap"
+    argv = ["--scenario", "chapter", "--deviation", "--json", "--plan", str(saved_plan[0]), "--bag", str(bag),
+            "--bag-topics", topics.STATE]
+    for k, v in params.items():
+        argv += ["--plant-param", f"{k}={campaign._format_param(v)}"]
+    args = sil.build_parser().parse_args(argv)
+    sil.run(args)
+    measured = sorted((s.t, *s.x) for s in (State.from_msg(decode(m)) for m in BagReader(bag).messages([topics.STATE])))
+    cfg, _ = core_loop.config_from_sil_args(args)
+    res = core_loop.fly(cfg, core_loop.wire_trajectory(Trajectory.load(saved_plan[0])))
+    assert res.status == "ok"
+    measured = np.array(measured)
+    assert np.array_equal(measured[:, 0], res.t) and np.array_equal(measured[:, 1:], res.y)

@@ -356,19 +356,12 @@ def config_from_sil_args(args) -> tuple[LoopConfig, PlanSpec]:
     plant = sil.plant_values(args, 1e6)
     for k in ("end_time_s", "autostart", "lockstep_timeout_s"):
         plant.pop(k, None)
-    for item in getattr(args, "plant_param", None) or []:
+    import yaml
+    for item in getattr(args, "plant_param", None) or []:  # tsr-sil --plant-param NAME=VALUE (YAML values)
         name, _, value = item.partition("=")
-        plant[name] = json.loads(value) if value[:1] in "[{" else _scalar(value)
+        plant[name.strip()] = yaml.safe_load(value) if value.strip() else ""
     ctrl = sil.controller_overrides(args.controller, args.schedule, args.rate)
     ctrl.pop("use_sim_time", None)
     spec = PlanSpec(model=args.model, tf_s=args.tf, min_tension_N=args.min_tension)
     return LoopConfig(plant=plant, controller=ctrl), spec
 
-
-def _scalar(text: str):
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return {"true": True, "false": False}.get(text.lower(), text)
