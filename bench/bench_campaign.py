@@ -51,9 +51,11 @@ def bench_core_loop(repeats: int):
     c = campaign.load_campaign(shipped)
     payload = c.to_payload()
     la = load()
-    walls = [campaign.run_one(payload, i, traj)["wall_s"] for i in range(repeats)]
+    runs = [campaign.run_one(payload, i, traj) for i in range(repeats)]
+    walls, cpus = [r["wall_s"] for r in runs], [r["cpu_s"] for r in runs]
     emit(bench="core_loop_dispersed_run", campaign=c.name, periods=periods, load_avg_1min=la,
          wall_ms_per_run=spread(walls, 1e3), runs_per_s=spread([1 / w for w in walls], 1, 2),
+         cpu_ms_per_run=spread(cpus, 1e3), cpu_runs_per_s=spread([1 / w for w in cpus], 1, 2),
          note="run_one: sampling, build, fly (sensor noise, latency, actuator errors), metrics")
 
     plant, sensor, act = core_loop.build_plant(cfg.plant, 230.0)

@@ -457,14 +457,14 @@ METRIC_COLUMNS = ("final_error_C_m", "final_error_B_m", "final_error_C_plan_m", 
                   "sim_time_s")
 INT_COLUMNS = ("run_id", "seed", "steps", "dropped_commands")
 STR_COLUMNS = ("status", "reason")
-NONIDENTITY_COLUMNS = ("wall_s", "worker")  # excluded from reproducibility comparisons
+NONIDENTITY_COLUMNS = ("wall_s", "cpu_s", "worker")  # excluded from reproducibility comparisons
 
 
 def run_one(payload: dict, run_id: int, trajectory) -> dict:
     """One run as a results row. Never raises: an exception is a row with status 'failed' and the reason."""
     from . import core_loop
 
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     c = Campaign.from_payload(payload) if isinstance(payload, dict) else payload
     row = {k: math.nan for k in METRIC_COLUMNS}
     row.update(run_id=int(run_id), seed=0, steps=0, dropped_commands=0, status="failed", reason="")
@@ -497,6 +497,7 @@ def run_one(payload: dict, run_id: int, trajectory) -> dict:
     except Exception as exc:  # noqa: BLE001  (a run that raises is a row, never a crashed campaign)
         row["status"], row["reason"] = "failed", f"{type(exc).__name__}: {exc}"[:500]
     row["wall_s"] = time.perf_counter() - w0
+    row["cpu_s"] = time.process_time() - c0
     row["worker"] = f"{os.uname().nodename}:{os.getpid()}"
     return row
 
@@ -524,7 +525,7 @@ def arrow_schema(c: Campaign):
         fields.append(pa.field(f"d_{d.name}", typ))
     fields += [pa.field(k, pa.float64()) for k in METRIC_COLUMNS]
     fields += [pa.field("steps", pa.int64()), pa.field("dropped_commands", pa.int64()),
-               pa.field("wall_s", pa.float64()), pa.field("worker", pa.string())]
+               pa.field("wall_s", pa.float64()), pa.field("cpu_s", pa.float64()), pa.field("worker", pa.string())]
     meta = {"tsr_campaign": json.dumps({"schema": SCHEMA_VERSION, "name": c.name, "seed": c.seed,
                                         "capture_tolerance_m": c.capture_tolerance_m, "end_time_s": c.end_time_s,
                                         "dispersions": {d.name: d.describe() for d in c.dispersions},
