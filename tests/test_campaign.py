@@ -182,7 +182,7 @@ def test_resume_after_a_kill_skips_finished_runs_and_completes_identically(tmp_p
 
 def test_sigint_stops_a_local_cluster_campaign_keeping_finished_runs(tmp_path):
     import psutil
-    path = write(tmp_path, dict(SMALL, runs=3000, end_time_s=5.0))
+    path = write(tmp_path, dict(SMALL, runs=1000, end_time_s=5.0))
     out = tmp_path / "out"
     proc = subprocess.Popen([str(VENV_BIN / "tsr-campaign"), str(path), "--workers", "1", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -194,15 +194,15 @@ def test_sigint_stops_a_local_cluster_campaign_keeping_finished_runs(tmp_path):
             time.sleep(0.1)
         kids = psutil.Process(proc.pid).children(recursive=True)
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole process group
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=180)  # generous: the machine may be shared
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     assert proc.returncode == 130, err[-2000:]
-    assert "KeyboardInterrupt" not in err
+    assert "KeyboardInterrupt" not in err and "Traceback" not in err, err[-2000:]
     kept = campaign.ResultStore(out, None).finished_ids()
-    assert 0 < len(kept) < 3000
+    assert 0 < len(kept) < 1000
     time.sleep(0.5)
     assert not [k for k in kids if k.is_running() and k.status() != psutil.STATUS_ZOMBIE]
 

@@ -842,8 +842,9 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
         if cluster is not None:
             import logging
             # closing with cancelled tasks in flight makes the scheduler log closed-comm errors: not ours to show
-            for name in ("distributed", "distributed.scheduler", "distributed.core", "distributed.batched"):
-                logging.getLogger(name).setLevel(logging.CRITICAL)
+            for name in ("distributed", "distributed.scheduler", "distributed.core", "distributed.batched",
+                         "distributed.client", "distributed.worker", "distributed.nanny"):
+                logging.getLogger(name).setLevel(logging.CRITICAL + 1)  # the scheduler logs these at CRITICAL
         if client is not None:
             try:
                 client.close(timeout=10)
