@@ -23,3 +23,7 @@
     safe_deploy_accel: 0.0        # safe command: zero thrust, this deploy acceleration (0: constant rate)
     stale_timeout_s: 2.0          # wall time without a state before "stale"
     diagnostics_period_s: 5.0     # simulated time between diagnostics
+    replan_period_s: 0.0          # periodic replanning (docs/replanning.md), as the planner's; 0: off
+    replan_latency_s: 0.0         # a replan triggered at t applies from t + this [s]
+    replan_min_horizon_s: 20.0    # replanning ends when t_f - (t + latency) is below this [s]
+    replan_wait_s: 10.0           # wall time to defer the answer at a version's start, then "late replan"

@@ -22,11 +22,14 @@ from tsr_msgs_py import topics
 from tsr_msgs_py.node_main import spin_node
 from tsr_msgs_py.params import ParamSpec, check_choices, declare_parameters
 from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, Trajectory, ValidationError,
-                               make_diagnostic_array, make_diagnostic_status, stamp_to_seconds)
+                               make_diagnostic_array, make_diagnostic_status, stamp_to_nanoseconds,
+                               stamp_to_seconds)
 from tsr_plant import model, scenario
 
 from .control_law import CONSTANT_GAINS, MODES, SCHEDULED_GAINS, SCHEDULES, Gains, TrackingController
 from .tracking import MAX_TETHER_LENGTH_M, Tracker  # noqa: F401  (the per-state decision, shared with core_loop)
+from .tracking import TrajectoryVersions
+from tsr_planner import receding
 
 _S, _C = SCHEDULED_GAINS, CONSTANT_GAINS
 _MODE_TEXT = {"tracking": "tracking the trajectory",
@@ -54,6 +57,15 @@ PARAMS = [
     ParamSpec("safe_deploy_accel", 0.0, "deploy acceleration of the safe command [m/s^2]", (-1.0, 1.0)),
     ParamSpec("stale_timeout_s", 2.0, "wall time without a state before it counts as stale [s]", (1e-3, 3600.0)),
     ParamSpec("diagnostics_period_s", 5.0, "simulated time between periodic diagnostics [s]", (1e-3, 1e6)),
+    # periodic replanning (docs/replanning.md): the planner's trigger rule, evaluated here to know which trajectory
+    # versions to expect; the same values as the planner's parameters of the same names
+    ParamSpec("replan_period_s", 0.0, "the planner replans every this many seconds of simulated time (0: off; "
+              "trajectories then simply replace each other)", (0.0, 5000.0)),
+    ParamSpec("replan_latency_s", 0.0, "a replan triggered at t applies from t + this [s]", (0.0, 5000.0)),
+    ParamSpec("replan_min_horizon_s", receding.DEFAULT_MIN_HORIZON_S, "replanning ends when t_f - (t + latency) "
+              "is below this [s]", (1e-3, 5000.0)),
+    ParamSpec("replan_wait_s", 10.0, "wall time to defer the answer to a state at a version's start while the "
+              "version is not there (then: late replan, the current version stays) [s]", (0.0, 3600.0)),
 ]
 
 
@@ -61,12 +73,18 @@ def controller_from_values(v: dict) -> TrackingController:
     reason = check_choices(PARAMS, v)
     if reason:
         raise ValueError(reason)
+    replan_config(v)  # raises ValueError with the reason
     suffix = "scheduled" if v["gain_schedule"] == "scheduled" else "constant"
     gains = Gains(k_pl=v["k_pl"], k_dl=v["k_dl"], k_pth=v[f"k_pth_{suffix}"], k_dth=v[f"k_dth_{suffix}"],
                   k_pph=v["k_pph"], k_dph=v["k_dph"])
     params = model.Params().replace(m_B=v["m_B"], mu=v["mu"], d=v["d"], d_M=v["d_M"])
     limits = scenario.InputLimits(v["deploy_accel_min"], v["deploy_accel_max"], v["thrust_max"])
     return TrackingController(gains, v["gain_schedule"], v["mode"], params, limits)
+
+
+def replan_config(v: dict) -> receding.ReplanConfig:
+    return receding.ReplanConfig(v.get("replan_period_s", 0.0), v.get("replan_latency_s", 0.0),
+                                 v.get("replan_min_horizon_s", receding.DEFAULT_MIN_HORIZON_S))
 
 
 class ControllerNode(Node):
@@ -95,6 +113,7 @@ class ControllerNode(Node):
         self.saturated = np.zeros(4, dtype=int)
         self.last_error = np.zeros(6)
         self.last_problem = ""
+        self._init_versions()
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         proposed = dict(self._values)
@@ -103,8 +122,11 @@ class ControllerNode(Node):
             law = controller_from_values(proposed)
         except (ValueError, model.ModelError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        replan_changed = replan_config(proposed) != replan_config(self._values)
         self._values, self.law = proposed, law
         self.tracker = self._make_tracker(self.trajectory)
+        if replan_changed:
+            self.versions = self._make_versions()
         return SetParametersResult(successful=True)
 
     def _make_tracker(self, trajectory) -> Tracker:
@@ -114,6 +136,9 @@ class ControllerNode(Node):
         return self.tracker.safe_command()
 
     def _on_trajectory(self, msg) -> None:
+        if self.versions is not None:
+            self._on_trajectory_version(msg)
+            return
         try:
             trajectory = Trajectory.from_msg(msg)
             self.tracker.set_trajectory(trajectory)
@@ -142,6 +167,8 @@ class ControllerNode(Node):
             problem = self.tracker.check_state(state.x)
             if problem:
                 raise ValidationError(problem)
+            if self.versions is not None and not self._select_version(msg):
+                return  # deferred until the awaited version is settled
             self._track(state)
         except (ValidationError, ArithmeticError) as exc:
             self._invalid(stamp_to_seconds(msg.header.stamp), f"invalid state: {exc}")
@@ -175,6 +202,8 @@ class ControllerNode(Node):
         self.cmd_pub.publish(Command(max(t, 0.0), u).to_msg())
 
     def _check_stale(self) -> None:
+        if self._pending is not None:
+            return  # deliberately not answering: waiting for a replanned version
         if self._last_state_wall is None or self.mode in ("stale", "waiting", "starting"):
             return
         if time.monotonic() - self._last_state_wall > self._values["stale_timeout_s"]:
@@ -194,8 +223,108 @@ class ControllerNode(Node):
             values[f"saturated_steps_{name}"] = int(n)
         if self.last_problem:
             values["last_problem"] = self.last_problem
+        if self.versions is not None:
+            c = self.versions.counts
+            values.update({"replans_expected": c["expected"], "replans_applied": c["applied"],
+                           "replan_failures": c["failed"], "late_replans": c["late"],
+                           "discarded_versions": c["discarded"], "deferred_states": self.deferred_states,
+                           "active_version_start_s": (self.versions.active_start or 0) * 1e-9})
         self.diag_pub.publish(make_diagnostic_array(t, [make_diagnostic_status("tsr_controller", level, message,
                                                                                values)]))
+
+    # --- trajectory versions (periodic replanning; the decisions are tracking.TrajectoryVersions')
+    def _init_versions(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        self._pending = None  # (state message, awaited target_ns, wall deadline) of a deferred answer
+        self.deferred_states = 0
+        self.versions = self._make_versions()
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(DiagnosticArray, topics.PLANNER_STATUS, self._on_planner_status, qos)
+        self.create_timer(0.02, self._check_wait, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _make_versions(self) -> TrajectoryVersions | None:
+        cfg = replan_config(self._values)
+        if not cfg.enabled:
+            return None
+        versions = TrajectoryVersions(receding.ReplanSchedule(cfg))
+        if self.trajectory is not None:
+            versions.add(self.trajectory, receding.to_ns(self.trajectory.start_time),
+                         receding.to_ns(self.trajectory.start_time + self.trajectory.t[-1]))
+        return versions
+
+    def _on_trajectory_version(self, msg) -> None:
+        try:
+            trajectory = Trajectory.from_msg(msg)
+        except ValidationError as exc:
+            self.last_problem = f"trajectory rejected: {exc}"
+            self.get_logger().error(self.last_problem)
+            self._diagnose(DIAG_ERROR, self.last_problem, force=True)
+            return
+        start = receding.trajectory_start_ns(msg)
+        if self.versions.add(trajectory, start, receding.trajectory_end_ns(msg)) == "discarded":
+            self.last_problem = f"late replan: the version for t={start * 1e-9:.3f} s came after its wait; discarded"
+            self._diagnose(DIAG_WARN, self.last_problem, force=True)
+        elif self.trajectory is None:  # the first one: the node counts as having a trajectory
+            self.trajectory = trajectory
+            self.tracker.set_trajectory(trajectory)
+        self.get_logger().info(f"trajectory version received: {len(msg.points)} points, "
+                               f"starting at t={start * 1e-9:.3f} s")
+        self._resume()
+
+    def _on_planner_status(self, msg) -> None:
+        from tsr_msgs_py.views import diagnostic_values
+        for status in msg.status:
+            v = diagnostic_values(status)
+            if self.versions is None or v.get("request") != receding.REQUEST or v.get("status") != "failure":
+                continue
+            try:
+                target = int(v["target_time_ns"])
+            except (KeyError, ValueError):
+                continue
+            self.versions.fail(target, v.get("reason", ""))
+            active = (self.versions.active_start or 0) * 1e-9
+            self.last_problem = (f"replan for t={target * 1e-9:.3f} s failed: {v.get('reason', '')}; keeping the "
+                                 f"version from t={active:.3f} s")
+            self.get_logger().warning(self.last_problem)
+            self._diagnose(DIAG_WARN, self.last_problem, force=True)
+        self._resume()
+
+    def _select_version(self, msg) -> bool:
+        """Switch the tracker to the version for this state; False if the answer is deferred (kept pending)."""
+        t_ns = stamp_to_nanoseconds(msg.header.stamp)
+        sel = self.versions.on_state(t_ns)
+        if sel.action == "wait":
+            if self._pending is None or self._pending[0] is not msg:
+                self.deferred_states += 1
+            same = self._pending is not None and self._pending[1] == sel.target_ns
+            deadline = self._pending[2] if same else time.monotonic() + self._values["replan_wait_s"]
+            self._pending = (msg, sel.target_ns, deadline)
+            return False
+        self._pending = None
+        if sel.trajectory is not None and sel.trajectory is not self.tracker.trajectory:
+            self.tracker.set_trajectory(sel.trajectory)
+            self.trajectory = sel.trajectory
+        return True
+
+    def _resume(self) -> None:
+        """Answer a deferred state if its awaited version is settled now."""
+        if self._pending is not None:
+            self._on_state(self._pending[0])
+
+    def _check_wait(self) -> None:
+        if self._pending is None or time.monotonic() < self._pending[2]:
+            return
+        target = self._pending[1]
+        self.versions.give_up(target)
+        active = (self.versions.active_start or 0) * 1e-9
+        self.last_problem = (f"late replan: no version for t={target * 1e-9:.3f} s within replan_wait_s "
+                             f"{self._values['replan_wait_s']:g} s; keeping the version from t={active:.3f} s")
+        self.get_logger().warning(self.last_problem)
+        self._diagnose(DIAG_WARN, self.last_problem, force=True)
+        self._resume()
 
 
 def main(argv=None) -> int:

@@ -32,6 +32,9 @@ TF_RANGE_S = (1.0, 5000.0)  # the planner's tf_s range
 DEVIATION_ANGLE_RANGE_DEG = (-45.0, 45.0)
 MIN_TENSION_RANGE_N = (0.0, 1.0)  # above ~1 N no plan within the thrust and deploy limits exists
 TIMEOUT_RANGE_S = (1.0, 86400.0)
+REPLAN_PERIOD_RANGE_S = (0.0, 5000.0)  # 0: no replanning
+REPLAN_MIN_HORIZON_RANGE_S = (1.0, 5000.0)
+REPLAN_WAIT_RANGE_S = (0.1, 3600.0)
 GRAPH_CHECK_S = 1.0  # wall time spent looking for a TSR graph already running on the domain
 END_GRACE_S = 3.0  # after the plant finished: wall time to wait for samples still in flight
 
@@ -69,6 +72,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr, child nodes' stderr discarded")
     p.add_argument("--processes", action="store_true", help="one OS process per node (ros2 run executables)")
     p.add_argument("--timeout", type=float, default=600.0, help="wall-time limit of the whole run [s]")
+    p.add_argument("--replan-period", type=float, default=0.0, metavar="S",
+                   help="receding horizon: the planner replans every S s of simulated time from the measured state "
+                        "to the same capture time (0: plan once); docs/replanning.md")
+    p.add_argument("--replan-latency", type=float, default=0.0, metavar="S",
+                   help="a replan triggered at t applies from t + S (the compute delay; 0 <= S < --replan-period)")
+    p.add_argument("--replan-min-horizon", type=float, default=20.0, metavar="S",
+                   help="replanning ends at the first replan whose remaining horizon t_f - (t + latency) is below S")
+    p.add_argument("--replan-wait", type=float, default=10.0, metavar="S",
+                   help="wall time the controller defers its answer at a version's start waiting for it, then "
+                        "keeps the current one (late replan)")
     return p
 
 
@@ -110,6 +123,7 @@ def validate(args) -> None:
     if args.min_tension is not None:
         _in_range(args.min_tension, MIN_TENSION_RANGE_N, "--min-tension", "N")
     _in_range(args.timeout, TIMEOUT_RANGE_S, "--timeout", "s")
+    _validate_replan(args)
     args.plant_overrides = parse_assignments(args.plant_param, "--plant-param")
     args.controller_extra = parse_assignments(args.controller_param, "--controller-param")
     args.planner_extra = parse_assignments(args.planner_param, "--planner-param")
@@ -123,6 +137,40 @@ def validate(args) -> None:
             raise UsageError(f"--plan {args.plan}: not a readable trajectory ({exc})") from None
     if args.bag is not None:
         _check_writable(args.bag, "--bag")
+
+
+def _validate_replan(args) -> None:
+    period = float(getattr(args, "replan_period", 0.0))
+    latency = float(getattr(args, "replan_latency", 0.0))
+    _in_range(period, REPLAN_PERIOD_RANGE_S, "--replan-period", "s")
+    if period > 0 and period < 1.0 / args.rate:
+        raise UsageError(f"--replan-period {period:g} is below the control period {1.0 / args.rate:g} s")
+    if not (math.isfinite(latency) and latency >= 0):
+        raise UsageError(f"--replan-latency {latency:g} must be >= 0 s")
+    if period == 0 and latency != 0:
+        raise UsageError("--replan-latency needs --replan-period > 0")
+    if period > 0 and latency >= period:
+        raise UsageError(f"--replan-latency {latency:g} must be below --replan-period {period:g} s")
+    _in_range(float(getattr(args, "replan_min_horizon", 20.0)), REPLAN_MIN_HORIZON_RANGE_S,
+              "--replan-min-horizon", "s")
+    _in_range(float(getattr(args, "replan_wait", 10.0)), REPLAN_WAIT_RANGE_S, "--replan-wait", "s")
+    if period > 0 and args.plan is not None:
+        raise UsageError("--replan-period needs the planner node: not with --plan")
+
+
+def replanning(args) -> bool:
+    return float(getattr(args, "replan_period", 0.0)) > 0
+
+
+def replan_values(args, controller: bool) -> dict:
+    """The replanning parameters of the planner node (controller: plus the wait), empty when off."""
+    if not replanning(args):
+        return {}
+    values = {"replan_period_s": float(args.replan_period), "replan_latency_s": float(args.replan_latency),
+              "replan_min_horizon_s": float(args.replan_min_horizon)}
+    if controller:
+        values["replan_wait_s"] = float(args.replan_wait)
+    return values
 
 
 def _check_writable(path: Path, option: str) -> None:
@@ -164,6 +212,8 @@ def plant_values(args, tf: float) -> dict:
               "apply_deviation": args.deviation, "deviation_length_m": float(args.deviation_length),
               "deviation_angle_deg": float(args.deviation_angle), "end_time_s": tf, "autostart": False,
               "lockstep_timeout_s": 2.0}
+    if replanning(args):  # the plant must outwait the controller's deferred answer at a version's start
+        values["lockstep_timeout_s"] = max(2.0, float(args.replan_wait) + 5.0)
     values.update(getattr(args, "plant_overrides", {}))
     return values
 
@@ -174,6 +224,7 @@ def planner_values(args) -> dict:
         values["min_tether_tension_N"] = float(args.min_tension)
     if args.tf is not None:
         values.update(free_tf=False, tf_s=float(args.tf))
+    values.update(replan_values(args, controller=False))
     values.update(getattr(args, "planner_extra", {}))
     return values
 
@@ -317,6 +368,7 @@ def run(args) -> dict:
             executor.add_node(recorder)
             nodes.append(recorder)
         ctrl_values = controller_overrides(args.controller, args.schedule, args.rate)
+        ctrl_values.update(replan_values(args, controller=True))
         ctrl_values.update(args.controller_extra)
         plant = controller = planner = None
         if args.processes:
@@ -380,7 +432,9 @@ def run(args) -> dict:
                   f"{args.controller} control)", quiet)
         if loop_executor is not None:
             for n in nodes:
-                if n is not planner:
+                # the planner's services are coroutines the EventsExecutor cannot await: it stays idle on the
+                # first executor, except when it replans periodically (plain state callback + worker thread)
+                if n is not planner or replanning(args):
                     executor.remove_node(n)
                     loop_executor.add_node(n)
             loop.executor = loop_executor
@@ -399,6 +453,10 @@ def run(args) -> dict:
         out = summarize(mon, d, wall, args, args.plant_model)
         out.update(_run_info(args, mon, wall))
         out["plan_wall_s"] = plan_wall
+        if replanning(args):
+            out["replanning"] = replan_summary(mon, args)
+            out.update({k: out["replanning"][k] for k in ("replan_count", "replan_solve_time_s", "replan_failures",
+                                                          "late_replans")})
         if mon.diverged:
             out["diverged"] = mon.diverged
         return out
@@ -420,6 +478,58 @@ def run(args) -> dict:
         rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def replan_summary(mon: Monitor, args) -> dict:
+    """Periodic replans seen on /tsr/planner/status and the controller's account of the versions."""
+    from tsr_planner.receding import percentile
+
+    done = [r for r in mon.replans if r.get("status") in ("success", "failure")]
+    ok = [r for r in done if r.get("status") == "success"]
+    times = [float(r["solve_time_s"]) for r in done if r.get("solve_time_s", "") != ""]
+    ctrl = mon.diagnostics.get("tsr_controller", {})
+    stopped = next((r for r in mon.replans if r.get("status") == "stopped"), None)
+    return {
+        "period_s": float(args.replan_period), "latency_s": float(args.replan_latency),
+        "min_horizon_s": float(args.replan_min_horizon), "wait_s": float(args.replan_wait),
+        "replan_count": len(ok), "replan_attempts": len(done),
+        "replan_failures": len(done) - len(ok),
+        "replan_solve_time_s": {"max": max(times) if times else None, "p95": percentile(times, 95),
+                                "mean": sum(times) / len(times) if times else None},
+        "late_replans": int(float(ctrl.get("late_replans", 0))),
+        "versions_applied": int(float(ctrl.get("replans_applied", 0))),
+        "discarded_versions": int(float(ctrl.get("discarded_versions", 0))),
+        "deferred_states": int(float(ctrl.get("deferred_states", 0))),
+        "stopped_at_s": float(stopped["trigger_time_s"]) if stopped else None,
+        "failure_reasons": [f"t={float(r['target_time_s']):.1f} s: {r.get('reason', '')}" for r in done
+                            if r.get("status") == "failure"],
+        "controller_replan_failures": int(float(ctrl.get("replan_failures", 0))),
+        "max_deviation_from_plan": _deviation_from_plan(mon),
+    }
+
+
+def _deviation_from_plan(mon: Monitor) -> dict:
+    """Largest difference between the replanned versions and the original plan, each over the time it was the
+    newest version (l [m], theta and phi [rad], point C [m]): replanning's own drift without disturbances."""
+    starts = sorted(mon.versions)
+    out = {"l_m": 0.0, "theta_rad": 0.0, "phi_rad": 0.0, "C_m": 0.0}
+    if len(starts) < 2:
+        return out
+    plan = mon.versions[starts[0]]
+    for i, start in enumerate(starts[1:], 1):
+        v = mon.versions[start]
+        t_abs = v.t + v.start_time
+        if i + 1 < len(starts):
+            t_abs = t_abs[t_abs < starts[i + 1] * 1e-9]
+        for t in t_abs:
+            a = plan.sample(float(t) - plan.start_time)[0]
+            b = v.sample(float(t) - v.start_time)[0]
+            ca = np.array([a[0] * math.cos(a[2]), -a[0] * math.sin(a[2])])
+            cb = np.array([b[0] * math.cos(b[2]), -b[0] * math.sin(b[2])])
+            for key, val in (("l_m", abs(a[0] - b[0])), ("theta_rad", abs(a[2] - b[2])),
+                             ("phi_rad", abs(a[4] - b[4])), ("C_m", float(np.linalg.norm(ca - cb)))):
+                out[key] = max(out[key], float(val))
+    return out
 
 
 def _fly(loop: Loop, mon: Monitor, tf: float, args, t1: float, quiet: bool) -> float:
@@ -459,7 +569,7 @@ def _run_info(args, mon: Monitor, wall_s: float) -> dict:
         "rate_hz": args.rate, "processes": bool(args.processes),
         "plan": dict(mon.plan_info),
         "plant_param": dict(args.plant_overrides),
-        "tf_s": float(traj.t[-1]) if traj is not None else None,
+        "tf_s": float(traj.t[-1] + traj.start_time) if traj is not None else None,
         "wall_s": wall_s, "real_time_factor": sim / wall_s if wall_s > 0 else None,
         "steps_per_s": steps / wall_s if wall_s > 0 else None,
     }
@@ -500,6 +610,12 @@ def format_summary(s: dict) -> str:
                      f"{s['slack_percent']:.1f}% of the periods")
     if s.get("diverged"):
         lines.append(f"WARNING: plant {s['diverged']}")
+    if s.get("replanning"):
+        r = s["replanning"]
+        st = r["replan_solve_time_s"]
+        times = f"max {st['max']:.3f} s, p95 {st['p95']:.3f} s" if st["max"] is not None else "none"
+        lines.append(f"replanning every {r['period_s']:g} s (latency {r['latency_s']:g} s): {r['replan_count']} "
+                     f"replans, {r['replan_failures']} failed, {r['late_replans']} late; solve time {times}")
     lines.append(f"wall {s['wall_s']:.2f} s, real-time factor {s['real_time_factor']:.0f}x, "
                  f"{s['steps_per_s']:.0f} steps/s")
     if s.get("bag"):

@@ -70,6 +70,9 @@ class Monitor:
         self.applied = StampedStream(self.period_ns)
         self.trajectory = None
         self.trajectory_msg = None
+        self.first_trajectory_msg = None  # the plan (what the runner re-serves), whatever replans follow
+        self.versions: dict[int, object] = {}  # start stamp [ns] -> trajectory (periodic replanning)
+        self.replans: list[dict] = []  # periodic replan statuses (request periodic_replan), in order
         self.rejected_trajectories = 0
         self.last_trajectory_problem = ""
         self.plant_status: list = []
@@ -82,8 +85,11 @@ class Monitor:
         node.create_subscription(JointTrajectory, topics.TRAJECTORY, self._on_traj, topics.TRAJECTORY_QOS)
         node.create_subscription(DiagnosticArray, topics.PLANT_STATUS, self._guard(self._on_plant_status),
                                  topics.STATUS_QOS)
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        status_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)  # one status per replan: keep them
         node.create_subscription(DiagnosticArray, topics.PLANNER_STATUS, self._guard(self._on_plan_status),
-                                 topics.STATUS_QOS)
+                                 status_qos)
         node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._guard(self._on_diagnostics), 1000)
         self._logger = node.get_logger()
 
@@ -107,7 +113,11 @@ class Monitor:
     def _on_plan_status(self, msg):
         from tsr_msgs_py.views import diagnostic_values
         for status in msg.status:
-            self.plan_info = diagnostic_values(status)
+            values = diagnostic_values(status)
+            if values.get("request") == "periodic_replan":
+                self.replans.append(values)
+            else:
+                self.plan_info = values
 
     def _on_stamped(self, stream: StampedStream, msg, parse, what: str):
         from tsr_msgs_py.views import ValidationError, stamp_to_nanoseconds
@@ -131,6 +141,10 @@ class Monitor:
         try:
             self.trajectory = Trajectory.from_msg(msg)
             self.trajectory_msg = msg
+            if self.first_trajectory_msg is None:
+                self.first_trajectory_msg = msg
+            from tsr_msgs_py.views import stamp_to_nanoseconds
+            self.versions[stamp_to_nanoseconds(msg.header.stamp)] = self.trajectory
         except Exception as exc:
             self.rejected_trajectories += 1
             self.last_trajectory_problem = str(exc)
@@ -163,7 +177,8 @@ def summarize(mon: Monitor, d: float, wall_s: float, args, plant_variant: str) -
 
     states, applied = mon.aligned()
     n = min(len(states) - 1, len(applied))
-    out = metrics.summary(states[:, 0], states[:, 1:], applied[:n, 1:], d, mon.trajectory)
+    reference = mon.trajectory if len(mon.versions) <= 1 else PiecewiseReference(mon.versions)
+    out = metrics.summary(states[:, 0], states[:, 1:], applied[:n, 1:], d, reference)
     plant_diag = mon.diagnostics.get("tsr_plant", {})
     ctrl_diag = mon.diagnostics.get("tsr_controller", {})
     out["lockstep_timeouts"] = int(float(plant_diag.get("lockstep_timeouts", -1)))
@@ -186,6 +201,31 @@ def summarize(mon: Monitor, d: float, wall_s: float, args, plant_variant: str) -
     }
     out["steps"] = max(0, len(states) - 1)
     return out
+
+
+class PiecewiseReference:
+    """The reference the controller tracked under periodic replanning: at time t the version with the latest
+    start <= t (trajectory interface of tsr_msgs_py.metrics: sample(t), t, x, u on absolute time, start_time 0)."""
+
+    start_time = 0.0
+
+    def __init__(self, versions: dict):
+        self.starts = sorted(versions)
+        self.trajs = [versions[s] for s in self.starts]
+        ts, xs, us = [], [], []
+        for i, tr in enumerate(self.trajs):
+            t_abs = tr.t + tr.start_time
+            keep = np.ones(t_abs.size, bool) if i + 1 == len(self.trajs) else t_abs < self.starts[i + 1] * 1e-9
+            ts.append(t_abs[keep])
+            xs.append(tr.x[keep])
+            us.append(tr.u[keep])
+        self.t, self.x, self.u = np.concatenate(ts), np.concatenate(xs), np.concatenate(us)
+
+    def sample(self, t: float):
+        import bisect
+        i = max(0, bisect.bisect_right(self.starts, int(round(t * 1e9))) - 1)
+        tr = self.trajs[i]
+        return tr.sample(t - tr.start_time)
 
 
 def json_safe(value):

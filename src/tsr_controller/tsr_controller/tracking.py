@@ -216,3 +216,110 @@ class Tracker:
 def stamp_time(t_ns: int) -> float:
     """The float a state stamped t_ns has at the receiver: views.stamp_to_seconds(seconds_to_stamp(...))."""
     return (t_ns // 1_000_000_000) + (t_ns % 1_000_000_000) * 1e-9
+
+
+# --------------------------------------------------------------------------------------------- replanning
+@dataclasses.dataclass
+class Selection:
+    """What the controller does with a state when trajectories are versioned (`TrajectoryVersions.on_state`)."""
+
+    action: str  # "answer": track `trajectory`; "wait": defer the answer until version `target_ns` is settled
+    trajectory: object | None = None  # the version that applies (None: no trajectory yet)
+    start_ns: int | None = None  # its start stamp
+    target_ns: int | None = None  # wait: the version awaited
+    switched: bool = False  # the version differs from the previous state's
+
+
+class TrajectoryVersions:
+    """Trajectory versions by start stamp, and the lockstep wait for periodic replans (pure: no ROS, no clock).
+
+    For a state at t the version that applies is the one with the latest start <= t (ties: the last received).
+    With a schedule (tsr_planner.receding.ReplanSchedule, the planner's own trigger rule evaluated on the same
+    state stream) each due replan k announces a version starting at its target s_k. A state at t >= s_k while
+    version s_k has neither arrived nor been declared failed is answered only when it is settled: `on_state`
+    returns "wait", the caller keeps the state and asks again after `add` / `fail` / `give_up` (late: the wait
+    budget ran out; the version is then discarded if it still comes). So which version answers which state does
+    not depend on how long a solve takes, and lockstep runs stay bit-identical.
+    """
+
+    def __init__(self, schedule=None):
+        self.schedule = schedule
+        self.versions: list[tuple[int, int, object]] = []  # (start_ns, seq, trajectory), sorted
+        self.end_ns: dict[int, int] = {}  # start_ns -> end stamp of that version
+        self._seq = 0
+        self.pending: dict[int, int] = {}  # target_ns -> replan index, awaited
+        self.failed: dict[int, str] = {}  # target_ns -> reason (failure announced)
+        self.late: set[int] = set()  # targets given up on: their versions are discarded
+        self.arrived: set[int] = set()  # version starts received
+        self.active_start: int | None = None
+        self._last_t_ns: int | None = None
+        self.counts = {"expected": 0, "applied": 0, "failed": 0, "late": 0, "discarded": 0}
+
+    # --- inputs
+    def add(self, trajectory, start_ns: int, end_ns: int) -> str:
+        """A version arrived: 'accepted', or 'discarded' (given up on as late, or its start already passed while
+        it was awaited)."""
+        if start_ns in self.late:
+            self.counts["discarded"] += 1
+            return "discarded"
+        self._seq += 1
+        self.versions.append((start_ns, self._seq, trajectory))
+        self.versions.sort(key=lambda v: (v[0], v[1]))
+        self.end_ns[start_ns] = end_ns
+        self.arrived.add(start_ns)
+        if self.pending.pop(start_ns, None) is not None:
+            self.counts["applied"] += 1
+        return "accepted"
+
+    def fail(self, target_ns: int, reason: str) -> bool:
+        """The planner announced that the version for target_ns will not come; True if it was awaited."""
+        self.failed[target_ns] = reason
+        if self.pending.pop(target_ns, None) is not None:
+            self.counts["failed"] += 1
+            return True
+        return False
+
+    def give_up(self, target_ns: int) -> None:
+        """The wait for target_ns ran out: answer with the current version; discard the late one if it comes."""
+        if self.pending.pop(target_ns, None) is not None:
+            self.counts["late"] += 1
+            self.late.add(target_ns)
+
+    # --- the decision
+    def _select(self, t_ns: int):
+        best = None
+        for v in self.versions:
+            if v[0] <= t_ns:
+                best = v
+            else:
+                break
+        return best
+
+    def capture_ns(self, t_ns: int) -> int | None:
+        v = self._select(t_ns)
+        return None if v is None else self.end_ns[v[0]]
+
+    def on_state(self, t_ns: int) -> Selection:
+        """The selection for a state stamped t_ns. Call once per state; a waiting state may be asked again."""
+        if self.schedule is not None and t_ns != self._last_t_ns:
+            self._last_t_ns = t_ns
+            trig = self.schedule.on_state(t_ns, self.capture_ns(t_ns))
+            if trig is not None and trig.due:
+                self.counts["expected"] += 1
+                if trig.target_ns in self.arrived:
+                    self.counts["applied"] += 1
+                elif trig.target_ns in self.failed:
+                    self.counts["failed"] += 1
+                else:
+                    self.pending[trig.target_ns] = trig.index
+        awaited = [s for s in self.pending if s <= t_ns]
+        if awaited:
+            return Selection("wait", target_ns=min(awaited))
+        v = self._select(t_ns)
+        if v is None:
+            return Selection("answer")
+        switched = self.active_start is not None and v[0] != self.active_start
+        self.active_start = v[0]
+        # versions that can no longer apply (an older start than the active one) are dropped
+        self.versions = [w for w in self.versions if w[0] >= v[0]]
+        return Selection("answer", v[2], v[0], switched=switched)

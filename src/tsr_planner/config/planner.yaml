@@ -21,3 +21,8 @@ planner:
     max_wall_time_s: 20.0
     min_tether_tension_N: -1.0   # N, tension at C >= this at every collocation point; -1: off (README "Tether tension")
     trajectory_dt_s: 1.0         # published trajectory resampled every 1 s (plus mesh boundaries)
+    # periodic replanning (receding horizon, docs/replanning.md)
+    replan_period_s: 0.0         # s of simulated time between replans; 0: off
+    replan_latency_s: 0.0        # s, a replan triggered at t applies from t + this (< replan_period_s)
+    replan_min_horizon_s: 20.0   # s, no replan with t_f - (t + latency) below this; replanning ends there
+    replan_fail_index: 0         # fault injection: the k-th periodic replan fails (0: none)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -30,6 +31,7 @@ from tsr_plant import scenario
 from tsr_plant.model import ModelError
 
 from .ocp import DEFAULT_TF_S, Planner, PlannerConfig, PlannerConfigError, PlanResult
+from . import receding
 
 STATUS_NAME = "tsr_planner"
 
@@ -75,6 +77,19 @@ _CONFIG_KEYS = ("model", "deploy_accel_min", "deploy_accel_max", "thrust_max", "
                 "deploy_reg_weight", "mesh_intervals", "mesh_degree", "degree_max", "mesh_tolerance",
                 "max_refinements", "max_wall_time_s")
 
+# periodic replanning (receding horizon, tsr_planner.receding): declared with the rest, not part of PlannerConfig
+RECEDING_PARAMETERS = [
+    _float("replan_period_s", 0.0, 0.0, 5000.0, "replan every this many seconds of simulated time from the latest "
+           "/tsr/state, to the same capture time (0: off)"),
+    _float("replan_latency_s", 0.0, 0.0, 5000.0, "a replan triggered at t applies from t + this (compute delay; must "
+           "be < replan_period_s) [s]"),
+    _float("replan_min_horizon_s", receding.DEFAULT_MIN_HORIZON_S, 1e-3, 5000.0, "no replan whose remaining horizon "
+           "t_f - (t + latency) is below this; replanning ends at the first such trigger [s]"),
+    _int("replan_fail_index", 0, 0, 1000000, "fault injection: the k-th periodic replan fails without solving "
+         "(0: none)"),
+]
+PARAMETERS.extend(RECEDING_PARAMETERS)
+
 
 def config_from_values(values: dict) -> PlannerConfig:
     """PlannerConfig from node parameter values; raises PlannerConfigError with the reason."""
@@ -113,6 +128,7 @@ class PlannerNode(Node):
         self.create_subscription(JointState, topics.STATE, self._on_state, topics.STATE_QOS)
         self.create_service(Trigger, topics.PLAN_SERVICE, self._on_plan, callback_group=group)
         self.create_service(Trigger, topics.REPLAN_SERVICE, self._on_replan, callback_group=group)
+        self._init_receding()
         self.get_logger().info(f"planner ready: {topics.PLAN_SERVICE}, {topics.REPLAN_SERVICE}")
 
     # --- parameters
@@ -215,6 +231,7 @@ class PlannerNode(Node):
             else:
                 self._traj_pub.publish(msg)
                 self._last, self._last_start_time = result, start
+                self._receding_capture_ns = receding.trajectory_end_ns(msg)  # capture time of the periodic replans
                 summary = result.summary()
                 level = views.DIAG_OK if result.mesh_converged else views.DIAG_WARN
                 text = "success" + (f" ({result.reason})" if result.reason else "")
@@ -244,6 +261,106 @@ class PlannerNode(Node):
         status = views.make_diagnostic_status(STATUS_NAME, level, message[:500], values)
         now = self.get_clock().now().nanoseconds * 1e-9
         self._status_pub.publish(views.make_diagnostic_array(now, [status]))
+
+    # --- periodic replanning (receding horizon): the schedule and the tail are tsr_planner.receding's
+    def _init_receding(self) -> None:
+        self._receding_capture_ns: int | None = None  # end of the last plan published (all versions end there)
+        self._schedule = receding.ReplanSchedule(self._receding_config())
+        self.replans: list[dict] = []  # outcome of every periodic replan (the status values)
+        self.add_on_set_parameters_callback(self._on_set_receding)
+        self.create_subscription(JointState, topics.STATE, self._on_state_receding, topics.STATE_QOS)
+
+    def _receding_config(self, overrides=None) -> receding.ReplanConfig:
+        v = self._values(overrides)
+        try:
+            return receding.ReplanConfig(v["replan_period_s"], v["replan_latency_s"], v["replan_min_horizon_s"])
+        except ValueError as exc:
+            raise PlannerConfigError(str(exc)) from None
+
+    def _on_set_receding(self, params) -> SetParametersResult:
+        try:
+            self._receding_config({p.name: p.value for p in params})
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=f"rejected: {exc}")
+        return SetParametersResult(successful=True)
+
+    def _on_state_receding(self, msg: JointState) -> None:
+        """Plain callback (works on the EventsExecutor too): trigger a periodic replan; the solve runs in a worker
+        thread that publishes the version and the status itself."""
+        cfg = self._receding_config()
+        if not cfg.enabled or self._receding_capture_ns is None:
+            return
+        if self._schedule.config != cfg:
+            self._schedule = receding.ReplanSchedule(cfg)
+        try:
+            state = views.State.from_msg(msg)
+        except views.ValidationError:
+            return
+        trig = self._schedule.on_state(views.stamp_to_nanoseconds(msg.header.stamp), self._receding_capture_ns)
+        if trig is None:
+            return
+        if not trig.due:
+            self._receding_status(trig, views.DIAG_OK, "stopped", f"replanning ended: remaining horizon "
+                                  f"{trig.horizon_s:.3f} s < replan_min_horizon_s {cfg.min_horizon_s:g} s", {})
+            return
+        with self._lock:
+            busy, self._busy = self._busy, True
+        if busy:
+            self._receding_status(trig, views.DIAG_ERROR, "failure", "busy: a plan is being computed", {})
+            return
+        threading.Thread(target=self._run_receding, args=(trig, state, self._receding_capture_ns),
+                         name="planner-replan", daemon=True).start()
+
+    def _run_receding(self, trig: receding.Trigger, state: views.State, capture_ns: int) -> None:
+        t0 = time.perf_counter()
+        extra: dict = {}
+        try:
+            last, origin = self._last, self._last_start_time
+            if int(self.get_parameter("replan_fail_index").value) == trig.index:
+                reason = "injected failure (replan_fail_index)"
+            elif last is None or not last.ok:
+                reason = "no plan to replan from"
+            else:
+                cfg = config_from_values(self._values())
+                x0, projected = receding.initial_state(cfg, state.x)
+                result = Planner(cfg).replan(x0, state.t - origin, last)
+                summary = result.summary()
+                extra = {k: summary.get(k) for k in ("cost", "iterations", "mesh_intervals", "error_estimate",
+                                                     "mesh_converged", "ipopt_status")}
+                extra["initial_state_projected"] = projected
+                reason = None if result.ok else result.reason
+                if result.ok:
+                    dt = float(self.get_parameter("trajectory_dt_s").value)
+                    info = {"request": receding.REQUEST, "replan_index": trig.index}
+                    msg = receding.tail_trajectory(result, trig.trigger_ns, trig.target_ns, capture_ns, dt,
+                                                   info).to_msg()
+                    if receding.trajectory_end_ns(msg) != capture_ns:
+                        raise RuntimeError("tail does not end at the capture time")
+                    self._traj_pub.publish(msg)
+                    self._last, self._last_start_time = result, state.t
+        except Exception as exc:  # report, never kill the node
+            reason = f"planner error: {exc!r}"
+        finally:
+            with self._lock:
+                self._busy = False
+        extra["solve_time_s"] = time.perf_counter() - t0
+        if reason is None:
+            level = views.DIAG_OK if extra.get("mesh_converged", True) else views.DIAG_WARN
+            self._receding_status(trig, level, "success", "", extra)
+        else:
+            self.get_logger().warning(f"periodic replan {trig.index} failed: {reason}")
+            self._receding_status(trig, views.DIAG_ERROR, "failure", reason, extra)
+
+    def _receding_status(self, trig: receding.Trigger, level: int, status: str, reason: str, extra: dict) -> None:
+        values = {"request": receding.REQUEST, "status": status, "reason": reason, "replan_index": trig.index,
+                  "trigger_time_ns": trig.trigger_ns, "target_time_ns": trig.target_ns,
+                  "trigger_time_s": trig.trigger_ns * 1e-9, "target_time_s": trig.target_ns * 1e-9,
+                  "horizon_s": trig.horizon_s}
+        values.update({k: ("" if v is None else v) for k, v in extra.items()})
+        self.replans.append(values)
+        text = f"periodic replan {trig.index} for t={trig.target_ns * 1e-9:.3f} s: {status}"
+        st = views.make_diagnostic_status(STATUS_NAME, level, (text + (f": {reason}" if reason else ""))[:500], values)
+        self._status_pub.publish(views.make_diagnostic_array(trig.trigger_ns * 1e-9, [st]))
 
 
 def main(args=None) -> int:
