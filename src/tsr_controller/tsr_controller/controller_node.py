@@ -228,6 +228,7 @@ class ControllerNode(Node):
             values.update({"replans_expected": c["expected"], "replans_applied": c["applied"],
                            "replan_failures": c["failed"], "late_replans": c["late"],
                            "discarded_versions": c["discarded"], "deferred_states": self.deferred_states,
+                           "deferred_wall_s": self.deferred_wall_s,
                            "active_version_start_s": (self.versions.active_start or 0) * 1e-9})
         self.diag_pub.publish(make_diagnostic_array(t, [make_diagnostic_status("tsr_controller", level, message,
                                                                                values)]))
@@ -239,6 +240,8 @@ class ControllerNode(Node):
 
         self._pending = None  # (state message, awaited target_ns, wall deadline) of a deferred answer
         self.deferred_states = 0
+        self.deferred_wall_s = 0.0  # wall time spent deferring answers (the lockstep loop waiting for solves)
+        self._pending_since = 0.0
         self.versions = self._make_versions()
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -299,10 +302,13 @@ class ControllerNode(Node):
         if sel.action == "wait":
             if self._pending is None or self._pending[0] is not msg:
                 self.deferred_states += 1
+                self._pending_since = time.monotonic()
             same = self._pending is not None and self._pending[1] == sel.target_ns
             deadline = self._pending[2] if same else time.monotonic() + self._values["replan_wait_s"]
             self._pending = (msg, sel.target_ns, deadline)
             return False
+        if self._pending is not None:
+            self.deferred_wall_s += time.monotonic() - self._pending_since
         self._pending = None
         if sel.trajectory is not None and sel.trajectory is not self.tracker.trajectory:
             self.tracker.set_trajectory(sel.trajectory)

@@ -455,6 +455,8 @@ def run(args) -> dict:
         out["plan_wall_s"] = plan_wall
         if replanning(args):
             out["replanning"] = replan_summary(mon, args)
+            busy = wall - out["replanning"]["deferred_wall_s"]
+            out["replanning"]["steps_per_s_excluding_waits"] = out["steps"] / busy if busy > 0 else None
             out.update({k: out["replanning"][k] for k in ("replan_count", "replan_solve_time_s", "replan_failures",
                                                           "late_replans")})
         if mon.diverged:
@@ -500,6 +502,7 @@ def replan_summary(mon: Monitor, args) -> dict:
         "versions_applied": int(float(ctrl.get("replans_applied", 0))),
         "discarded_versions": int(float(ctrl.get("discarded_versions", 0))),
         "deferred_states": int(float(ctrl.get("deferred_states", 0))),
+        "deferred_wall_s": float(ctrl.get("deferred_wall_s", 0.0)),
         "stopped_at_s": float(stopped["trigger_time_s"]) if stopped else None,
         "failure_reasons": [f"t={float(r['target_time_s']):.1f} s: {r.get('reason', '')}" for r in done
                             if r.get("status") == "failure"],
