@@ -209,6 +209,15 @@ def test_a_measured_state_beyond_the_attitude_bound_is_projected_onto_it(base_pl
 
 
 # --------------------------------------------------------------------------------------- closed loop (in-process)
+def fresh_planner_caches():
+    """Forget the process-wide planner caches: a cold plan after another of the same problem goes straight to the
+    remembered mesh (reuse_mesh), which can change the plan in its last bits. Comparing runs bit for bit inside
+    one process needs the same cache state; separate tsr-sil processes always start fresh."""
+    from tsr_planner.ocp import MESH_MEMORY, SOLVER_CACHE
+    MESH_MEMORY.clear()
+    SOLVER_CACHE.clear()
+
+
 def run(*argv):
     from tsr_controller import sil
     return sil.run(sil.build_parser().parse_args(["--json", "--quiet", "--rate", "10", *argv]))
@@ -241,12 +250,16 @@ def test_replanning_without_disturbance_reproduces_the_original_plan(pd_only, re
     assert 0 < rp["replan_solve_time_s"]["p95"] <= rp["replan_solve_time_s"]["max"]
 
 
-def test_lockstep_runs_with_replanning_are_bit_identical(replan_10s):
-    again = run("--replan-period", "10")
+def test_lockstep_runs_with_replanning_are_bit_identical():
+    fresh_planner_caches()
+    first = run("--replan-period", "10", "--replan-latency", "0.5")
+    fresh_planner_caches()
+    again = run("--replan-period", "10", "--replan-latency", "0.5")
+    assert first["replanning"]["replan_count"] == 20 and first["replanning"]["late_replans"] == 0
     for key in ("final_error_C_m", "final_error_B_m", "fuel", "saturation_percent", "max_error_theta",
                 "rms_error_phi", "final_state", "slack_percent", "min_tether_tension_N", "steps"):
-        assert again[key] == replan_10s[key], key
-    assert again["replanning"]["max_deviation_from_plan"] == replan_10s["replanning"]["max_deviation_from_plan"]
+        assert again[key] == first[key], key
+    assert again["replanning"]["max_deviation_from_plan"] == first["replanning"]["max_deviation_from_plan"]
 
 
 def test_a_failed_replan_keeps_the_current_trajectory_is_reported_and_the_loop_finishes(pd_only):
@@ -260,3 +273,39 @@ def test_a_failed_replan_keeps_the_current_trajectory_is_reported_and_the_loop_f
     assert s["steps"] == 2300 and s["lockstep_timeouts"] == 0 and "diverged" not in s
     assert s["final_error_C_m"] < 1e-3
     assert s["fuel"]["total"] == pytest.approx(pd_only["fuel"]["total"], rel=1e-3)
+
+
+def test_core_loop_with_replanning_gives_the_ros_sil_state_stream_bit_for_bit(tmp_path):
+    from tsr_controller import core_loop, sil
+    from tsr_msgs_py import topics
+    from tsr_msgs_py.bag import BagReader, decode
+    from tsr_msgs_py.views import State
+
+    bag = tmp_path / "sil.mcap"
+    argv = ["--deviation", "--json", "--quiet", "--replan-period", "30", "--replan-latency", "0.5",
+            "--bag", str(bag), "--bag-topics", topics.STATE]
+    args = sil.build_parser().parse_args(argv)
+    fresh_planner_caches()  # both plan the base cold from scratch
+    summary = sil.run(args)
+    states = np.array(sorted((s.t, *s.x) for s in (State.from_msg(decode(m)) for m in BagReader(bag).messages(
+        [topics.STATE]))))
+    cfg, spec = core_loop.config_from_sil_args(args)
+    fresh_planner_caches()
+    replanner = core_loop.Replanner(spec, ReplanConfig(30.0, 0.5, 20.0))
+    res = core_loop.fly(cfg, replanner.trajectory, replanner=replanner)
+    assert res.status == "ok" and summary["lockstep_timeouts"] == 0 and summary["late_replans"] == 0
+    assert [e["ok"] for e in replanner.log] == [True] * 6 and summary["replan_count"] == 6
+    assert states.shape == (res.t.size, 7) and np.array_equal(states[:, 0], res.t)
+    assert np.array_equal(states[:, 1:], res.x), f"max |diff| {np.max(np.abs(states[:, 1:] - res.x))}"
+
+
+def test_late_replans_keep_the_current_trajectory_and_the_run_matches_pd_only(pd_only):
+    # every version is published 5 s (wall) after its trigger; the controller waits 0.1 s, then goes on
+    s = run("--replan-period", "60", "--replan-wait", "0.1", "--planner-param", "replan_delay_s=5.0")
+    rp = s["replanning"]
+    assert rp["versions_applied"] == 0 and rp["late_replans"] >= 1  # 60, 120, 180 s: late, or the planner busy
+    assert rp["late_replans"] + rp["controller_replan_failures"] == 3
+    assert s["steps"] == 2300 and s["lockstep_timeouts"] == 0
+    # the plan was flown throughout, as without replanning
+    assert s["final_error_C_m"] == pytest.approx(pd_only["final_error_C_m"], rel=1e-6)
+    assert s["fuel"]["total"] == pytest.approx(pd_only["fuel"]["total"], rel=1e-9)

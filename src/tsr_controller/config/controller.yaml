@@ -26,4 +26,4 @@
     replan_period_s: 0.0          # periodic replanning (docs/replanning.md), as the planner's; 0: off
     replan_latency_s: 0.0         # a replan triggered at t applies from t + this [s]
     replan_min_horizon_s: 20.0    # replanning ends when t_f - (t + latency) is below this [s]
-    replan_wait_s: 10.0           # wall time to defer the answer at a version's start, then "late replan"
+    replan_wait_s: 60.0           # wall time to defer the answer at a version's start, then "late replan"

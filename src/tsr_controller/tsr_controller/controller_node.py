@@ -64,7 +64,7 @@ PARAMS = [
     ParamSpec("replan_latency_s", 0.0, "a replan triggered at t applies from t + this [s]", (0.0, 5000.0)),
     ParamSpec("replan_min_horizon_s", receding.DEFAULT_MIN_HORIZON_S, "replanning ends when t_f - (t + latency) "
               "is below this [s]", (1e-3, 5000.0)),
-    ParamSpec("replan_wait_s", 10.0, "wall time to defer the answer to a state at a version's start while the "
+    ParamSpec("replan_wait_s", 60.0, "wall time to defer the answer to a state at a version's start while the "
               "version is not there (then: late replan, the current version stays) [s]", (0.0, 3600.0)),
 ]
 

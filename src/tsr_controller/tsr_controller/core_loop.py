@@ -192,10 +192,66 @@ class LoopResult:
     wall_s: float
 
 
-def fly(cfg: LoopConfig, trajectory, record_y: bool = True) -> LoopResult:
+class Replanner:
+    """Periodic replanning for `fly`, synchronous: the planner node's periodic replan (tsr_planner.receding rule,
+    same Planner calls from the same base plan, same tail, through the wire form). A replan solved at the state
+    t_k applies from its target t_k + L; in the ROS SIL the controller's lockstep wait makes that so too, so with
+    the same base plan the streams are the same (tests/test_replanning.py)."""
+
+    def __init__(self, spec: PlanSpec, replan, base=None):
+        from tsr_planner import planner_node
+        from tsr_planner.ocp import Planner
+        from tsr_planner.receding import ReplanSchedule, trajectory_end_ns
+        from tsr_plant import scenario
+        from tsr_msgs_py.views import Trajectory
+
+        values = {name: default for name, default, _ in planner_node.PARAMETERS}
+        values.update(spec.node_values())
+        self.cfg = planner_node.config_from_values(values)
+        self.dt = float(values["trajectory_dt_s"])
+        self.base = base if base is not None else Planner(self.cfg).plan(scenario.initial_state(deviation=False))
+        if not self.base.ok:
+            raise RuntimeError(f"planning failed: {self.base.reason}")
+        traj = self.base.dense(self.dt, start_time=0.0) if self.dt > 0 else self.base.trajectory
+        msg = Trajectory(traj.t, traj.x, traj.u, traj.xdot, {}, 0.0).to_msg()
+        self.trajectory = Trajectory.from_msg(msg)  # version 0, as the planner node publishes it
+        self.capture_ns = trajectory_end_ns(msg)
+        self.schedule = ReplanSchedule(replan)
+        self.last, self.origin = self.base, 0.0
+        self.log: list[dict] = []  # per due replan: index, trigger/target [ns], ok, reason, solve time
+
+    def on_state(self, t_ns: int, t: float, y):
+        """(target_ns, version or None if the replan failed) for a state that triggers a due replan, else None."""
+        from tsr_planner.ocp import Planner
+        from tsr_planner.receding import initial_state, tail_trajectory
+        from tsr_msgs_py.views import Trajectory
+
+        trig = self.schedule.on_state(t_ns, self.capture_ns)
+        if trig is None or not trig.due:
+            return None
+        x0, _ = initial_state(self.cfg, y)
+        res = Planner(self.cfg).replan(x0, t - self.origin, self.last)
+        entry = {"index": trig.index, "trigger_ns": trig.trigger_ns, "target_ns": trig.target_ns, "ok": res.ok,
+                 "reason": res.reason, "solve_time_s": res.solve_time_s}
+        self.log.append(entry)
+        if not res.ok:
+            return trig.target_ns, None
+        tail = tail_trajectory(res, trig.trigger_ns, trig.target_ns, self.capture_ns, self.dt)
+        self.last, self.origin = res, t
+        return trig.target_ns, Trajectory.from_msg(tail.to_msg())
+
+
+def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner | None = None) -> LoopResult:
     """One closed-loop run on `trajectory` (wire form). Never raises for a run that goes wrong inside the
-    loop: divergence of the integrator or an invalid state ends the run with status 'diverged'."""
+    loop: divergence of the integrator or an invalid state ends the run with status 'diverged'. With a
+    `replanner` (its base plan should be `trajectory`) the versions it makes apply from their targets."""
+    from .tracking import TrajectoryVersions
+
     w0 = time.perf_counter()
+    versions = None
+    if replanner is not None:
+        versions = TrajectoryVersions()
+        versions.add(trajectory, 0, replanner.capture_ns)
     end = float(trajectory.t[-1]) if cfg.end_time_s is None else float(cfg.end_time_s)
     plant, sensor, actuators = build_plant(cfg.plant, end)
     tracker = build_tracker(cfg.controller, trajectory)
@@ -216,6 +272,14 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True) -> LoopResult:
         yt = (float(y[0]), float(y[1]), float(y[2]), float(y[3]), float(y[4]), float(y[5]))
         if record_y:
             ys.append(yt)
+        if versions is not None:
+            t_ns = plant.k * period_ns
+            made = replanner.on_state(t_ns, t, yt)
+            if made is not None and made[1] is not None:
+                versions.add(made[1], made[0], replanner.capture_ns)
+            sel = versions.on_state(t_ns)
+            if sel.trajectory is not None and sel.trajectory is not tracker.trajectory:
+                tracker.set_trajectory(sel.trajectory)
         u, mode, _sat, x_ref = decide(t, yt)
         modes[mode] += 1
         refs.append(x_ref if x_ref is not None else nan6)

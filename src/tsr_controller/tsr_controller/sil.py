@@ -79,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a replan triggered at t applies from t + S (the compute delay; 0 <= S < --replan-period)")
     p.add_argument("--replan-min-horizon", type=float, default=20.0, metavar="S",
                    help="replanning ends at the first replan whose remaining horizon t_f - (t + latency) is below S")
-    p.add_argument("--replan-wait", type=float, default=10.0, metavar="S",
+    p.add_argument("--replan-wait", type=float, default=60.0, metavar="S",
                    help="wall time the controller defers its answer at a version's start waiting for it, then "
                         "keeps the current one (late replan)")
     return p
@@ -153,7 +153,7 @@ def _validate_replan(args) -> None:
         raise UsageError(f"--replan-latency {latency:g} must be below --replan-period {period:g} s")
     _in_range(float(getattr(args, "replan_min_horizon", 20.0)), REPLAN_MIN_HORIZON_RANGE_S,
               "--replan-min-horizon", "s")
-    _in_range(float(getattr(args, "replan_wait", 10.0)), REPLAN_WAIT_RANGE_S, "--replan-wait", "s")
+    _in_range(float(getattr(args, "replan_wait", 60.0)), REPLAN_WAIT_RANGE_S, "--replan-wait", "s")
     if period > 0 and args.plan is not None:
         raise UsageError("--replan-period needs the planner node: not with --plan")
 

@@ -26,3 +26,4 @@ planner:
     replan_latency_s: 0.0        # s, a replan triggered at t applies from t + this (< replan_period_s)
     replan_min_horizon_s: 20.0   # s, no replan with t_f - (t + latency) below this; replanning ends there
     replan_fail_index: 0         # fault injection: the k-th periodic replan fails (0: none)
+    replan_delay_s: 0.0          # fault injection: wall time added to every periodic replan before publishing

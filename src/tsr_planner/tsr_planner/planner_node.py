@@ -87,6 +87,8 @@ RECEDING_PARAMETERS = [
            "t_f - (t + latency) is below this; replanning ends at the first such trigger [s]"),
     _int("replan_fail_index", 0, 0, 1000000, "fault injection: the k-th periodic replan fails without solving "
          "(0: none)"),
+    _float("replan_delay_s", 0.0, 0.0, 3600.0, "fault injection: wall time added to every periodic replan before "
+           "it is published [s]"),
 ]
 PARAMETERS.extend(RECEDING_PARAMETERS)
 
@@ -336,6 +338,7 @@ class PlannerNode(Node):
                                                    info).to_msg()
                     if receding.trajectory_end_ns(msg) != capture_ns:
                         raise RuntimeError("tail does not end at the capture time")
+                    time.sleep(float(self.get_parameter("replan_delay_s").value))
                     self._traj_pub.publish(msg)
                     self._last, self._last_start_time = result, state.t
         except Exception as exc:  # report, never kill the node
