@@ -27,13 +27,16 @@ def run_one(extra, bag: Path | None):
     if bag is not None:
         argv += ["--bag", str(bag), "--bag-topics", "/tsr/state", "/tsr/plant/applied_command", "/tsr/trajectory"]
     out = subprocess.run(argv, capture_output=True, text=True, env=dict(os.environ), timeout=1800)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    lines = out.stdout.strip().splitlines()
+    if not lines:
+        return {"status": "failure", "reason": f"exit {out.returncode}: {out.stderr.strip()[-400:]}"}
+    return json.loads(lines[-1])
 
 
 def row(case, mode, s):
     r = s.get("replanning", {})
     st = r.get("replan_solve_time_s", {})
-    return {"case": case, "mode": mode, "status": s.get("status"), "final_error_C_m": s.get("final_error_C_m"),
+    return {"case": case, "mode": mode, "status": s.get("status"), "reason": s.get("reason"), "final_error_C_m": s.get("final_error_C_m"),
             "fuel_Ns": s["fuel"]["total"] if "fuel" in s else None, "J": s["fuel"]["J"] if "fuel" in s else None,
             "slack_percent": s.get("slack_percent"),
             "saturation_percent": s.get("saturation_percent"), "max_error_theta": s.get("max_error_theta"),
@@ -52,9 +55,17 @@ def main(argv=None) -> int:
     p.add_argument("--modes", nargs="+", default=list(MODES))
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    done = set()
+    if (args.out / "results.jsonl").exists():  # resume: keep the successful runs
+        for line in (args.out / "results.jsonl").read_text().splitlines():
+            r = json.loads(line)
+            if r.get("status") == "success":
+                done.add((r["case"], r["mode"]))
     with open(args.out / "results.jsonl", "a") as fh:
         for case in args.cases:
             for mode in args.modes:
+                if (case, mode) in done:
+                    continue
                 bag = args.out / f"{case}_{mode}.mcap".replace(" ", "_").replace(",", "").replace("%", "pct")
                 s = run_one(CASES[case] + MODES[mode], bag)
                 r = row(case, mode, s)

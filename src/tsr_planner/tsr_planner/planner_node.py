@@ -363,7 +363,10 @@ class PlannerNode(Node):
         self.replans.append(values)
         text = f"periodic replan {trig.index} for t={trig.target_ns * 1e-9:.3f} s: {status}"
         st = views.make_diagnostic_status(STATUS_NAME, level, (text + (f": {reason}" if reason else ""))[:500], values)
-        self._status_pub.publish(views.make_diagnostic_array(trig.trigger_ns * 1e-9, [st]))
+        try:
+            self._status_pub.publish(views.make_diagnostic_array(trig.trigger_ns * 1e-9, [st]))
+        except Exception as exc:  # the node is shutting down under a late worker: nothing to tell anyone
+            self.get_logger().debug(f"status not published: {exc!r}")
 
 
 def main(args=None) -> int:
