@@ -273,7 +273,8 @@ class PlannerNode(Node):
         self.create_subscription(JointState, topics.STATE, self._on_state_receding, topics.STATE_QOS)
 
     def _receding_config(self, overrides=None) -> receding.ReplanConfig:
-        v = self._values(overrides)
+        v = {n: self.get_parameter(n).value for n in ("replan_period_s", "replan_latency_s", "replan_min_horizon_s")}
+        v.update(overrides or {})  # (only these three: this runs for every state)
         try:
             return receding.ReplanConfig(v["replan_period_s"], v["replan_latency_s"], v["replan_min_horizon_s"])
         except ValueError as exc:
@@ -294,12 +295,13 @@ class PlannerNode(Node):
             return
         if self._schedule.config != cfg:
             self._schedule = receding.ReplanSchedule(cfg)
-        try:
-            state = views.State.from_msg(msg)
-        except views.ValidationError:
-            return
         trig = self._schedule.on_state(views.stamp_to_nanoseconds(msg.header.stamp), self._receding_capture_ns)
         if trig is None:
+            return
+        try:
+            state = views.State.from_msg(msg)  # parsed only when it triggers a replan
+        except views.ValidationError as exc:
+            self._receding_status(trig, views.DIAG_ERROR, "failure", f"invalid state: {exc}", {})
             return
         if not trig.due:
             self._receding_status(trig, views.DIAG_OK, "stopped", f"replanning ended: remaining horizon "
