@@ -42,7 +42,7 @@ def reference(versions, t):
 
 
 def table(rows) -> str:
-    head = ("| case | mode | final error C [mm] | fuel ∫\\|F\\| [N s] | J [N² s] | slack % | saturation % (l̈₀) | "
+    head = ("| case | mode | final error C [mm] | fuel ∫\\|F\\| [N s] | J [N² s] | slack % | saturation % l̈₀ / F (max) | "
             "replans (failed, late) | solve time max / P95 [s] |")
     lines = [head, "|" + "---|" * 9]
     for r in rows:
@@ -50,7 +50,7 @@ def table(rows) -> str:
         rep = "–" if r["replan_count"] is None else f"{r['replan_count']} ({r['replan_failures']}, {r['late_replans']})"
         st = "–" if r["solve_max_s"] is None else f"{r['solve_max_s']:.2f} / {r['solve_p95_s']:.2f}"
         lines.append(f"| {r['case']} | {r['mode']} | {r['final_error_C_m'] * 1e3:.3f} | {r['fuel_Ns']:.3f} | "
-                     f"{r['J']:.3f} | {r['slack_percent']:.1f} | {sat.get('l_ddot0', math.nan):.1f} | {rep} | {st} |")
+                     f"{r['J']:.3f} | {r['slack_percent']:.1f} | {sat.get('l_ddot0', math.nan):.1f} / {max(sat.get(k, 0.0) for k in ('F_Bx', 'F_Bz', 'F_M')):.1f} | {rep} | {st} |")
     return "\n".join(lines)
 
 
@@ -69,7 +69,9 @@ def main(argv=None) -> int:
         r = json.loads(line)
         if r.get("status") == "success":
             rows[(r["case"], r["mode"])] = r
-    print(table(list(rows.values())))
+    order = ["PD only", "replan 30 s", "replan 10 s", "replan 10 s, L = 1 s"]
+    cases = list(dict.fromkeys(c for c, _ in rows))
+    print(table([rows[(c, m)] for c in cases for m in order if (c, m) in rows]))
     modes = [m for m in ("PD only", "replan 30 s", "replan 10 s") if (args.case, m) in rows]
     fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
     for mode in modes:
