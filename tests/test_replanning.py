@@ -309,3 +309,27 @@ def test_late_replans_keep_the_current_trajectory_and_the_run_matches_pd_only(pd
     # the plan was flown throughout, as without replanning
     assert s["final_error_C_m"] == pytest.approx(pd_only["final_error_C_m"], rel=1e-6)
     assert s["fuel"]["total"] == pytest.approx(pd_only["fuel"]["total"], rel=1e-9)
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--replan-period", "-1"], "--replan-period -1 is outside"),
+    (["--replan-period", "0.05"], "below the control period"),
+    (["--replan-period", "10", "--replan-latency", "10"], "must be below --replan-period"),
+    (["--replan-latency", "1"], "needs --replan-period"),
+    (["--replan-period", "10", "--replan-latency", "nan"], "--replan-latency nan must be >= 0"),
+    (["--replan-period", "10", "--replan-min-horizon", "0"], "--replan-min-horizon 0 is outside"),
+    (["--replan-period", "10", "--replan-wait", "0"], "--replan-wait 0 is outside"),
+])
+def test_bad_replanning_options_are_refused_in_one_line_with_exit_2(argv, match, capsys):
+    from tsr_controller import sil
+    assert sil.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("tsr-sil: ") and match in err, err
+
+
+def test_replanning_needs_the_planner(tmp_path, capsys, base_plan):
+    from tsr_controller import sil
+    path = tmp_path / "plan.npz"
+    base_plan[1].dense(1.0).save(path)
+    assert sil.main(["--plan", str(path), "--replan-period", "10"]) == 2
+    assert "not with --plan" in capsys.readouterr().err
