@@ -453,6 +453,7 @@ def run(args) -> dict:
             pub.publish(mon.trajectory_msg)
         tf = float(mon.trajectory.t[-1])
         args.tf_used = tf
+        mon.end_time_s = tf
         plan_wall = time.monotonic() - t0
         # configure and start the plant
         if args.processes:

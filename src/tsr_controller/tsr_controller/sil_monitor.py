@@ -79,6 +79,7 @@ class Monitor:
         self.plan_info: dict = {}
         self.diagnostics: dict[str, dict] = {}  # last values per status name (tsr_plant, tsr_controller)
         self.listener_errors = 0  # anything else a listener caught (never raised into the executor)
+        self.end_time_s: float | None = None  # the run's t_f once known: the plant's end must match it
         # as deep as the publishers' history: a runner stalled for a while catches up without loss
         node.create_subscription(JointState, topics.STATE, self._on_state, topics.STATE_QOS)
         node.create_subscription(JointState, topics.APPLIED_COMMAND, self._on_applied, topics.COMMAND_QOS)
@@ -160,7 +161,22 @@ class Monitor:
 
     @property
     def finished(self) -> bool:
-        return any(s.message.startswith(("finished", "diverged")) for s in self.plant_status)
+        """The plant reported its end: diverged, or finished at our end time (a latched "finished" of
+        another run's plant, seen on a shared domain, does not count)."""
+        from tsr_msgs_py.views import diagnostic_values
+        for s in self.plant_status:
+            if s.message.startswith("diverged"):
+                return True
+            if s.message.startswith("finished"):
+                if self.end_time_s is None:
+                    return True
+                try:
+                    t_end = float(diagnostic_values(s).get("sim_time_s", "nan"))
+                except ValueError:
+                    continue
+                if abs(t_end - self.end_time_s) <= 0.5 * self.period_ns * 1e-9:
+                    return True
+        return False
 
     def final_plant_values(self) -> dict:
         """Values of the plant's terminal status (finished / diverged), or {}."""
