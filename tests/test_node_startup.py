@@ -195,7 +195,9 @@ def test_a_stop_signal_while_the_planner_starts_exits_quietly(sig):
         time.sleep(max(0.0, started + 0.3 - time.monotonic()))  # ~0.3 s after the start: still importing
     finally:
         out, err = stop(proc, sig)
-    assert proc.returncode == 0, err
+    # 0 from the executable's handler; killed by the signal itself if it lands inside rclpy's own handler
+    # chain during init (rare; also quiet). Never a traceback.
+    assert proc.returncode in (0, -sig), err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
 
 
