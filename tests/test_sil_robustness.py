@@ -316,3 +316,12 @@ def test_tsr_reproduce_refuses_an_unwritable_out_dir_in_one_line(tmp_path):
                          capture_output=True, text=True, timeout=60)
     lines = res.stderr.strip().splitlines()
     assert res.returncode == 2 and len(lines) == 1 and "--out" in lines[0] and "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize("exe, argv", [("tsr-sil", ["--controller", "bogus"]), ("tsr-sil", ["--rate", "abc"]),
+                                       ("tsr-campaign", []), ("tsr-campaign", ["--bogus"]),
+                                       ("tsr-reproduce", ["--plant-model", "x"])])
+def test_argument_errors_are_one_line_without_a_usage_block(exe, argv):
+    res = subprocess.run([str(Path(sys.executable).with_name(exe)), *argv], capture_output=True, text=True, timeout=60)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "error" in lines[0], res.stderr

@@ -16,6 +16,8 @@ reason, nothing written), 130 interrupted (finished runs kept).
 from __future__ import annotations
 
 import argparse
+
+from tsr_msgs_py.cli_checks import OneLineParser  # errors: one stderr line, exit 2
 import dataclasses
 import json
 import math
@@ -948,7 +950,7 @@ def replay(c: Campaign, out: Path, run_id: int, bag: Path | None, as_json: bool)
 
 # ============================================================================ CLI
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tsr-campaign", description=__doc__.splitlines()[0],
+    p = OneLineParser(prog="tsr-campaign", description=__doc__.splitlines()[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     p.add_argument("file", type=Path, help="campaign file (YAML)")
     p.add_argument("--runs", type=int, default=None, help="number of runs (overrides the file)")
@@ -962,7 +964,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def replay_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tsr-campaign replay",
+    p = OneLineParser(prog="tsr-campaign replay",
                                 description="re-fly one run of a campaign through the ROS lockstep SIL (tsr-sil)")
     p.add_argument("run_id", type=int)
     p.add_argument("--out", type=Path, default=None, help="the campaign's output directory (holds campaign.yaml)")

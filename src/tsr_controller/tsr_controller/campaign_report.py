@@ -15,6 +15,8 @@ final error, fuel histogram, final error against each dispersed quantity, the se
 from __future__ import annotations
 
 import argparse
+
+from tsr_msgs_py.cli_checks import OneLineParser  # errors: one stderr line, exit 2
 import json
 import math
 import sys
@@ -288,7 +290,7 @@ def format_report(rep: dict) -> str:
 def main(argv=None) -> int:
     from .campaign import CampaignError, read_results
 
-    p = argparse.ArgumentParser(prog="tsr-campaign report", description="campaign statistics and figures")
+    p = OneLineParser(prog="tsr-campaign report", description="campaign statistics and figures")
     p.add_argument("results", type=Path, help="results.parquet (directory of parts, or one file)")
     p.add_argument("--out", type=Path, default=None, help="where report.json and the PNGs go "
                    "(default: report/ beside the results)")

@@ -9,6 +9,8 @@ E3 (Figs. 5.4-5.5) fuel of the proposed method (coupled plan, coordinated contro
 from __future__ import annotations
 
 import argparse
+
+from tsr_msgs_py.cli_checks import OneLineParser  # errors: one stderr line, exit 2
 import json
 import math
 import sys
@@ -104,7 +106,7 @@ def format_table(r: dict) -> str:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="tsr-reproduce", description=__doc__.splitlines()[0])
+    p = OneLineParser(prog="tsr-reproduce", description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=None, help="directory for bags and results.json")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plant-model", default="coupled", choices=sil.PLANT_MODELS,

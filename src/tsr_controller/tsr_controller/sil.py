@@ -9,6 +9,8 @@ this process's life; this process only calls services, watches the children, mon
 from __future__ import annotations
 
 import argparse
+
+from tsr_msgs_py.cli_checks import OneLineParser  # errors: one stderr line, exit 2
 import json
 import math
 import os
@@ -46,7 +48,7 @@ class UsageError(ValueError):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tsr-sil", description=__doc__.splitlines()[0],
+    p = OneLineParser(prog="tsr-sil", description=__doc__.splitlines()[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--scenario", default="chapter", choices=["chapter"], help="scenario (section 5.3)")
     p.add_argument("--deviation", action="store_true", help="chapter's initial deviations: +0.1 m, +5 deg")
