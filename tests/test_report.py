@@ -44,7 +44,9 @@ def inputs(k):
     return np.array([0.05, 0.1, -0.2 if k < N // 2 else 0.0, 0.25])
 
 
-def write_fake_bag(path, input_topic=T.COMMAND):
+def write_fake_bag(path, input_topic=T.COMMAND, state_bias=None, per_step=None):
+    """state_bias: added to /tsr/state (a sensor), the truth then goes to /tsr/truth/state; per_step(w, k, t, x,
+    ns): more messages per step."""
     traj = plan()
     with bag.BagWriter(path) as w:
         w.add_topic(T.TRAJECTORY, "trajectory_msgs/msg/JointTrajectory", T.TRAJECTORY_QOS)
@@ -53,8 +55,12 @@ def write_fake_bag(path, input_topic=T.COMMAND):
             t = T0 + k * DT
             x = traj.sample(t - T0)[0] + OFFSET
             ns = int(round(t * 1e9)) + int(2e9)
-            w.write(T.STATE, JS, serialize(views.State(t, x).to_msg()), ns)
+            w.write(T.STATE, JS, serialize(views.State(t, x if state_bias is None else x + state_bias).to_msg()), ns)
+            if state_bias is not None:
+                w.write(T.TRUTH_STATE, JS, serialize(views.State(t, x).to_msg()), ns + 1)
             w.write(input_topic, JS, serialize(views.Command(t, inputs(k)).to_msg()), ns + 1000)
+            if per_step is not None:
+                per_step(w, k, t, x, ns)
     return traj
 
 
@@ -200,27 +206,19 @@ def test_truth_preferred_and_tether_figure_from_a_truth_plant_bag(tmp_path):
     from visualization_msgs.msg import Marker
 
     path = tmp_path / "truth.mcap"
-    traj = plan()
-    noise = np.array([5.0, 0.0, 0.01, 0.0, 0.0, 0.0])  # a grossly biased "sensor"
-    with bag.BagWriter(path) as w:
-        w.add_topic(T.TRAJECTORY, "trajectory_msgs/msg/JointTrajectory", T.TRAJECTORY_QOS)
-        w.write(T.TRAJECTORY, None, serialize(traj.to_msg()), int(1e9))
-        for k in range(N):
-            t = T0 + k * DT
-            x = traj.sample(t - T0)[0] + OFFSET
-            ns = int(round(t * 1e9)) + int(2e9)
-            w.write(T.STATE, JS, serialize(views.State(t, x + noise).to_msg()), ns)
-            w.write(T.TRUTH_STATE, JS, serialize(views.State(t, x).to_msg()), ns + 1)
-            w.write(T.COMMAND, JS, serialize(views.Command(t, inputs(k)).to_msg()), ns + 1000)
-            dep = JointState(name=["l0"], position=[x[0] + 0.1 * k], velocity=[x[1]], effort=[0.01 * k])
-            dep.header.stamp = views.seconds_to_stamp(t)
-            w.write(T.DEPLOYER_STATE, JS, serialize(dep), ns + 2000)
-            marker = Marker()
-            marker.header.stamp = views.seconds_to_stamp(t)
-            c = (x[0] * math.cos(x[2]), -x[0] * math.sin(x[2]))
-            marker.points = [Point(), Point(x=c[0] / 2, z=c[1] / 2 - 3.0), Point(x=c[0], z=c[1]),
-                             Point(x=c[0] + 0.3, z=c[1])]
-            w.write(T.TETHER_MARKER, "visualization_msgs/msg/Marker", serialize(marker), ns + 3000)
+
+    def tether(w, k, t, x, ns):
+        dep = JointState(name=["l0"], position=[x[0] + 0.1 * k], velocity=[x[1]], effort=[0.01 * k])
+        dep.header.stamp = views.seconds_to_stamp(t)
+        w.write(T.DEPLOYER_STATE, JS, serialize(dep), ns + 2000)
+        marker = Marker()
+        marker.header.stamp = views.seconds_to_stamp(t)
+        c = (x[0] * math.cos(x[2]), -x[0] * math.sin(x[2]))
+        marker.points = [Point(), Point(x=c[0] / 2, z=c[1] / 2 - 3.0), Point(x=c[0], z=c[1]),
+                         Point(x=c[0] + 0.3, z=c[1])]
+        w.write(T.TETHER_MARKER, "visualization_msgs/msg/Marker", serialize(marker), ns + 3000)
+
+    write_fake_bag(path, state_bias=np.array([5.0, 0.0, 0.01, 0.0, 0.0, 0.0]), per_step=tether)  # a biased sensor
     summary, run = report.report(path)
     assert run.state_topic == T.TRUTH_STATE
     assert summary["final_error_C_m"] == pytest.approx(expected()["C"], rel=1e-9)

@@ -787,20 +787,25 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
         signal.signal(signal.SIGTERM, on_term)
         progress = Progress(c.runs, len(done_ids), quiet)
         store.flush()  # rows a killed run left in the journal become a part first
-        last_flush = time.monotonic()
         payload = c.to_payload()
         counts = {"ok": 0, "failed": 0, "diverged": 0}
         t_loop = time.monotonic()
+        flushed = [time.monotonic()]  # when Parquet was last written
+
+        def take(rows) -> None:
+            """Record finished rows at once (journal), count them, show progress, write Parquet every so often."""
+            for row in rows:
+                store.record(row)
+                counts[row["status"]] = counts.get(row["status"], 0) + 1
+                progress.update(row)
+            if time.monotonic() - flushed[0] > flush_every_s:
+                store.flush()
+                flushed[0] = time.monotonic()
+
         try:
             if client is None:
                 for i in todo:
-                    row = run_one(payload, i, traj)
-                    store.record(row)
-                    counts[row["status"]] = counts.get(row["status"], 0) + 1
-                    progress.update(row)
-                    if time.monotonic() - last_flush > flush_every_s:
-                        store.flush()
-                        last_flush = time.monotonic()
+                    take([run_one(payload, i, traj)])
             else:
                 from dask.distributed import as_completed
 
@@ -817,13 +822,7 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
                                          steps=0, dropped_commands=0, status="failed", wall_s=math.nan,
                                          reason=f"task error: {type(exc).__name__}: {exc}"[:500], worker="")
                                     for i in chunks[futures.index(fut)]]
-                        for row in rows:
-                            store.record(row)
-                            counts[row["status"]] = counts.get(row["status"], 0) + 1
-                            progress.update(row)
-                        if time.monotonic() - last_flush > flush_every_s:
-                            store.flush()
-                            last_flush = time.monotonic()
+                        take(rows)
                 finally:
                     left = [f for f in futures if not f.done()]
                     if left:

@@ -80,6 +80,7 @@ class Monitor:
         self.diagnostics: dict[str, dict] = {}  # last values per status name (tsr_plant, tsr_controller)
         self.listener_errors = 0  # anything else a listener caught (never raised into the executor)
         self.end_time_s: float | None = None  # the run's t_f once known: the plant's end must match it
+        self._finished_cache: tuple = (None, False)
         # as deep as the publishers' history: a runner stalled for a while catches up without loss
         node.create_subscription(JointState, topics.STATE, self._on_state, topics.STATE_QOS)
         node.create_subscription(JointState, topics.APPLIED_COMMAND, self._on_applied, topics.COMMAND_QOS)
@@ -162,7 +163,13 @@ class Monitor:
     @property
     def finished(self) -> bool:
         """The plant reported its end: diverged, or finished at our end time (a latched "finished" of
-        another run's plant, seen on a shared domain, does not count)."""
+        another run's plant, seen on a shared domain, does not count). Asked every spin: cached."""
+        key = (len(self.plant_status), self.end_time_s)
+        if self._finished_cache[0] != key:
+            self._finished_cache = (key, self._ended())
+        return self._finished_cache[1]
+
+    def _ended(self) -> bool:
         from tsr_msgs_py.views import diagnostic_values
         for s in self.plant_status:
             if s.message.startswith("diverged"):
