@@ -30,7 +30,7 @@ def spread(values, scale=1.0, nd=1):
 
 
 def bench_core_loop(repeats: int):
-    from tsr_controller import campaign, core_loop, sil
+    from tsr_sil import campaign, core_loop, sil
 
     args = sil.build_parser().parse_args(["--deviation", "--json"])
     cfg, spec = core_loop.config_from_sil_args(args)
@@ -47,7 +47,7 @@ def bench_core_loop(repeats: int):
          cpu_us_per_period=spread([c / periods for c in cpus], 1e6), cpu_runs_per_s=spread([1 / c for c in cpus], 1, 2),
          target_us_per_period=100.0, target_runs_per_s=10.0)
 
-    shipped = Path(sys.prefix) / "share" / "tsr_controller" / "config" / "chapter_dispersions.yaml"
+    shipped = Path(sys.prefix) / "share" / "tsr_sil" / "config" / "chapter_dispersions.yaml"
     c = campaign.load_campaign(shipped)
     payload = c.to_payload()
     la = load()
@@ -78,9 +78,9 @@ def bench_core_loop(repeats: int):
 
 
 def bench_campaign(runs: int, workers_list, name: str):
-    from tsr_controller import campaign
+    from tsr_sil import campaign
 
-    shipped = Path(sys.prefix) / "share" / "tsr_controller" / "config" / "chapter_dispersions.yaml"
+    shipped = Path(sys.prefix) / "share" / "tsr_sil" / "config" / "chapter_dispersions.yaml"
     results = {}
     for workers in workers_list:
         out = Path(tempfile.mkdtemp(prefix="bench_campaign_"))

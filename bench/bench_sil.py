@@ -7,7 +7,7 @@ import subprocess
 import sys
 import tempfile
 
-from tsr_controller import sil
+from tsr_sil import sil
 
 TARGETS = {False: 200.0, True: 100.0}  # issue: >= 200x in-process, >= 100x with --processes (10 Hz)
 

@@ -18,11 +18,11 @@ import yaml
 # one plan cache per test session (subprocesses inherit it), not the user's ~/.cache
 os.environ.setdefault("TSR_PLAN_CACHE", tempfile.mkdtemp(prefix="tsr_plan_cache_"))
 
-from tsr_controller import campaign, campaign_report, sil
-from tsr_controller.campaign import CampaignError
+from tsr_sil import campaign, campaign_report, sil
+from tsr_sil.campaign import CampaignError
 
 VENV_BIN = Path(sys.executable).parent
-SHIPPED = Path(sys.prefix) / "share" / "tsr_controller" / "config" / "chapter_dispersions.yaml"
+SHIPPED = Path(sys.prefix) / "share" / "tsr_sil" / "config" / "chapter_dispersions.yaml"
 
 # a short, fast campaign (the first 10 s of the chapter scenario) with every kind of dispersion
 SMALL = {
@@ -92,7 +92,7 @@ def test_rows_have_every_dispersed_value_and_the_metrics(reference_rows):
 
 def test_a_run_is_reproducible_alone_from_its_id(small_file, reference_rows):
     c = campaign.load_campaign(small_file)
-    from tsr_controller import core_loop
+    from tsr_sil import core_loop
     traj = core_loop.plan(campaign.plan_spec(c))
     again = campaign.run_one(c.to_payload(), 4, traj)
     assert same([{k: v for k, v in again.items() if k not in campaign.NONIDENTITY_COLUMNS}], [reference_rows[4]])

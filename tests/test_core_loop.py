@@ -10,7 +10,7 @@ import pytest
 os.environ.setdefault("TSR_PLAN_CACHE", tempfile.mkdtemp(prefix="tsr_plan_cache_"))
 
 from reference_trajectory import simulated_reference
-from tsr_controller import core_loop, sil
+from tsr_sil import core_loop, sil
 from tsr_controller.control_law import CONSTANT_GAINS, SCHEDULED_GAINS, TrackingController
 from tsr_controller.tracking import FastLaw, FastReference, Tracker, stamp_time
 from tsr_plant import actuators
@@ -180,7 +180,7 @@ def test_core_loop_gives_the_ros_sil_state_stream_bit_for_bit(ros_run, saved_pla
 
 
 def test_a_campaign_with_every_dispersion_fixed_at_nominal_reproduces_tsr_sil_deviation(ros_run, saved_plan):
-    from tsr_controller import campaign
+    from tsr_sil import campaign
     from tsr_msgs_py.views import Trajectory
 
     args, summary, _states, _applied = ros_run
@@ -235,7 +235,7 @@ def test_core_loop_equals_the_ros_sil_with_sensor_errors_actuator_faults_and_dro
 
 def _integrated():
     """tsr-sil --plant-param and a plant node that declares the sensor and actuator parameters."""
-    from tsr_controller import campaign
+    from tsr_sil import campaign
     from tsr_plant import plant_node
     declared = {p.name for p in plant_node.PARAMS}
     return campaign.sil_has_plant_param() and {"sensor_noise_std", "sensor_seed", "actuator_thrust_scale",
@@ -243,7 +243,7 @@ def _integrated():
 
 
 def test_core_loop_equals_the_ros_sil_with_sensor_noise_latency_actuator_errors_and_drops(saved_plan, tmp_path):
-    from tsr_controller import campaign
+    from tsr_sil import campaign
     assert _integrated()  # the plant node declares the sensor / actuator table and tsr-sil passes it
     from tsr_msgs_py import topics
     from tsr_msgs_py.bag import BagReader, decode

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ("tsr_msgs_py", "tsr_plant", "tsr_planner", "tsr_controller")
+PACKAGES = ("tsr_msgs_py", "tsr_plant", "tsr_planner", "tsr_controller", "tsr_sil")
 
 
 def declared_executables():
@@ -36,8 +36,8 @@ def test_every_executable_resolves_like_ros2_run(package, executable):
     assert (share / package / "package.xml").is_file()
 
 
-CLI_EXECUTABLES = [("tsr_msgs_py", "tsr_bag"), ("tsr_msgs_py", "tsr_report"), ("tsr_planner", "tsr_plan"), ("tsr_controller", "tsr_sil"),
-                   ("tsr_controller", "tsr_reproduce")]
+CLI_EXECUTABLES = [("tsr_msgs_py", "tsr_bag"), ("tsr_msgs_py", "tsr_report"), ("tsr_planner", "tsr_plan"), ("tsr_sil", "tsr_sil"),
+                   ("tsr_sil", "tsr_reproduce"), ("tsr_sil", "tsr_campaign")]
 
 NODE_EXECUTABLES = [("tsr_plant", "plant_node", "plant"), ("tsr_controller", "controller_node", "controller"),
                     ("tsr_msgs_py", "recorder_node", "tsr_bag_recorder"), ("tsr_planner", "planner_node", "planner")]

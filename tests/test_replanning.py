@@ -219,7 +219,7 @@ def fresh_planner_caches():
 
 
 def run(*argv):
-    from tsr_controller import sil
+    from tsr_sil import sil
     return sil.run(sil.build_parser().parse_args(["--json", "--quiet", "--rate", "10", *argv]))
 
 
@@ -276,7 +276,7 @@ def test_a_failed_replan_keeps_the_current_trajectory_is_reported_and_the_loop_f
 
 
 def test_core_loop_with_replanning_gives_the_ros_sil_state_stream_bit_for_bit(tmp_path):
-    from tsr_controller import core_loop, sil
+    from tsr_sil import core_loop, sil
     from tsr_msgs_py import topics
     from tsr_msgs_py.bag import BagReader, decode
     from tsr_msgs_py.views import State
@@ -321,14 +321,14 @@ def test_late_replans_keep_the_current_trajectory_and_the_run_matches_pd_only(pd
     (["--replan-period", "10", "--replan-wait", "0"], "--replan-wait 0 is outside"),
 ])
 def test_bad_replanning_options_are_refused_in_one_line_with_exit_2(argv, match, capsys):
-    from tsr_controller import sil
+    from tsr_sil import sil
     assert sil.main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("tsr-sil: ") and match in err, err
 
 
 def test_replanning_needs_the_planner(tmp_path, capsys, base_plan):
-    from tsr_controller import sil
+    from tsr_sil import sil
     path = tmp_path / "plan.npz"
     base_plan[1].dense(1.0).save(path)
     assert sil.main(["--plan", str(path), "--replan-period", "10"]) == 2

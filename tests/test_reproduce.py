@@ -5,7 +5,7 @@ import sys
 
 
 def test_reproduce_json_has_the_experiments_and_e1_shows_the_model_mismatch(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "tsr_controller.reproduce", "--json", "--out", str(tmp_path)],
+    out = subprocess.run([sys.executable, "-m", "tsr_sil.reproduce", "--json", "--out", str(tmp_path)],
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     r = json.loads(out.stdout)

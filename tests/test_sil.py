@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from tsr_controller import sil
+from tsr_sil import sil
 
 
 

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from tsr_controller import sil
+from tsr_sil import sil
 from tsr_msgs_py import bag, report
 from tsr_msgs_py import topics as T
 from tsr_msgs_py.views import Trajectory

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from tsr_controller import sil
+from tsr_sil import sil
 from tsr_msgs_py import topics
 from tsr_msgs_py.bag import BagReader, decode
 from tsr_msgs_py.views import Trajectory
@@ -248,7 +248,7 @@ def test_corrupt_plan_and_unwritable_bag_are_refused(tmp_path):
 
 
 def test_summary_is_strict_json_without_nan():
-    from tsr_controller.sil_monitor import json_safe
+    from tsr_sil.sil_monitor import json_safe
     s = json_safe({"settling_time_s": math.nan, "x": [1.0, math.inf], "n": 3})
     assert s == {"settling_time_s": None, "x": [1.0, None], "n": 3}
     json.dumps(s, allow_nan=False)
@@ -256,7 +256,7 @@ def test_summary_is_strict_json_without_nan():
 
 def test_stamped_stream_counts_duplicates_backwards_and_off_grid():
     import numpy as np
-    from tsr_controller.sil_monitor import StampedStream
+    from tsr_sil.sil_monitor import StampedStream
     s = StampedStream(100_000_000)
     row = np.zeros(7)
     assert s.add(0, row) and s.add(100_000_000, row) and s.add(200_000_001, row)

@@ -23,7 +23,7 @@ def saved_plan(reference_plan):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_finalizes_the_bag(tmp_path, saved_plan, sig):
     bag = tmp_path / "run.mcap"
-    proc = subprocess.Popen([sys.executable, "-m", "tsr_controller.sil", "--plan", str(saved_plan), "--bag", str(bag),
+    proc = subprocess.Popen([sys.executable, "-m", "tsr_sil.sil", "--plan", str(saved_plan), "--bag", str(bag),
                              "--rate", "20"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 60
     line = ""
@@ -45,7 +45,7 @@ def test_sigkill_with_default_settings_leaves_the_completed_chunks_readable(tmp_
     from tsr_msgs_py.bag import recover
 
     bag = tmp_path / "killed.mcap"
-    proc = subprocess.Popen([sys.executable, "-m", "tsr_controller.sil", "--plan", str(saved_plan), "--bag", str(bag),
+    proc = subprocess.Popen([sys.executable, "-m", "tsr_sil.sil", "--plan", str(saved_plan), "--bag", str(bag),
                              "--rate", "20"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 60
     seen = 0

@@ -3,7 +3,7 @@
 <package format="3">
   <name>tsr_controller</name>
   <version>0.1.0</version>
-  <description>TSR tracking controller node and the SIL runner</description>
+  <description>TSR tracking law and the controller node</description>
   <maintainer email="dev@tsr-sil.example.org">tsr-sil developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -18,12 +18,6 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-dask</exec_depend>
-  <exec_depend>python3-distributed</exec_depend>
-  <exec_depend>python3-pyarrow</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -12,21 +12,17 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
-        ("lib/" + PACKAGE, ["scripts/controller_node", "scripts/tsr_sil", "scripts/tsr_reproduce",
-                                   "scripts/tsr_campaign"]),
+        ("lib/" + PACKAGE, ["scripts/controller_node"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="tsr-sil developers",
     maintainer_email="dev@tsr-sil.example.org",
-    description="TSR tracking controller node and the SIL runner",
+    description="TSR tracking law and the controller node",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "controller_node = tsr_node_start:controller_node",
-            "tsr-sil = tsr_controller.sil:main",
-            "tsr-reproduce = tsr_controller.reproduce:main",
-            "tsr-campaign = tsr_controller.campaign:main"
         ],
     },
 )

@@ -1,1 +1,1 @@
-"""TSR tracking controller node and the SIL runner"""
+"""TSR tracking law and the controller node."""

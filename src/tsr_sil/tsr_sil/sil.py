@@ -415,7 +415,7 @@ def run(args) -> dict:
         if args.processes:
             start_processes(args, ctrl_values, children)
         else:
-            from .controller_node import ControllerNode
+            from tsr_controller.controller_node import ControllerNode
             from tsr_plant.plant_node import PlantNode
             try:
                 controller = ControllerNode(parameter_overrides=_to_params(ctrl_values))

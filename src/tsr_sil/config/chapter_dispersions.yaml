@@ -1,5 +1,5 @@
 # tsr-campaign: Monte Carlo dispersions around the chapter's closed-loop case (E2, Fig. 5.6).
-#   tsr-campaign $(python -c "import ament_index_python as a; print(a.get_package_share_directory('tsr_controller'))")/config/chapter_dispersions.yaml
+#   tsr-campaign $(python -c "import ament_index_python as a; print(a.get_package_share_directory('tsr_sil'))")/config/chapter_dispersions.yaml
 # Distributions: {dist: normal, mean, std} | {dist: uniform, low, high} | {dist: fixed, value} (or a bare value) |
 # {dist: choice, values: [...], weights: [...]}. Units SI (m, s, rad, kg, N). A normal must keep mean +- 5 std
 # inside the quantity's domain. Ranges below: 1-sigma values of a small robot (2 kg) on a deployer, documented in

@@ -34,7 +34,7 @@ from tsr_plant import actuators as act_mod
 from tsr_plant import model
 from tsr_plant.sensors import Sensor, SensorConfig
 
-from .tracking import FastReference, Tracker
+from tsr_controller.tracking import FastReference, Tracker
 
 SENSOR_PARAM_DEFAULTS = {"sensor_noise_std": [0.0] * 6, "sensor_bias": [0.0] * 6, "sensor_latency_periods": 0,
                          "sensor_seed": 0}
@@ -108,7 +108,7 @@ def known_plant_parameters() -> set[str]:
 
 
 def controller_defaults() -> dict:
-    from .controller_node import PARAMS
+    from tsr_controller.controller_node import PARAMS
     return {p.name: p.default for p in PARAMS}
 
 
@@ -130,7 +130,7 @@ def build_plant(values: dict, end_time_s: float):
 
 
 def build_tracker(values: dict, trajectory) -> Tracker:
-    from .controller_node import controller_from_values
+    from tsr_controller.controller_node import controller_from_values
     v = controller_defaults()
     v.update({k: val for k, val in values.items() if k != "use_sim_time"})
     unknown = sorted(set(v) - set(controller_defaults()))
@@ -285,7 +285,7 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
     """One closed-loop run on `trajectory` (wire form). Never raises for a run that goes wrong inside the
     loop: divergence of the integrator or an invalid state ends the run with status 'diverged'. With a
     `replanner` (its base plan should be `trajectory`) the versions it makes apply from their targets."""
-    from .tracking import TrajectoryVersions
+    from tsr_controller.tracking import TrajectoryVersions
 
     w0, c0 = time.perf_counter(), time.process_time()
     versions = None
