@@ -40,7 +40,8 @@ CLI_EXECUTABLES = [("tsr_msgs_py", "tsr_bag"), ("tsr_msgs_py", "tsr_report"), ("
                    ("tsr_controller", "tsr_reproduce")]
 
 NODE_EXECUTABLES = [("tsr_plant", "plant_node", "plant"), ("tsr_controller", "controller_node", "controller"),
-                    ("tsr_msgs_py", "recorder_node", "tsr_bag_recorder"), ("tsr_planner", "planner_node", "planner")]
+                    ("tsr_msgs_py", "recorder_node", "tsr_bag_recorder"), ("tsr_planner", "planner_node", "planner"),
+                    ("tsr_msgs_py", "foxglove_bridge", "tsr_foxglove_bridge")]
 
 
 @pytest.mark.parametrize("package, executable, node_name", NODE_EXECUTABLES)
@@ -54,6 +55,8 @@ def test_node_executables_join_the_graph_and_stop_on_sigint(ros_context, tmp_pat
     node_name = f"{node_name}_{os.getpid()}"  # unique: another graph on the domain must not answer for it
     extra += (["--node-name", node_name] if executable == "recorder_node"
               else ["--ros-args", "-r", f"__node:={node_name}"])
+    if executable == "foxglove_bridge":
+        extra += ["-p", "port:=0"]  # any free port: another session may serve 8765
     proc = subprocess.Popen([str(ros2_run_path(package, executable)), *extra], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
     probe = rclpy.create_node("probe", context=ros_context)

@@ -21,7 +21,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- mcap: from PyPI (requirements.txt), no rosdep key; mcap-ros2-support, rosbags: tests only (requirements-test.txt) -->
+  <!-- mcap, foxglove-sdk: from PyPI (requirements.txt), no rosdep key; mcap-ros2-support, rosbags: tests only (requirements-test.txt) -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -13,7 +13,8 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
-        ("lib/" + PACKAGE, ["scripts/recorder_node", "scripts/tsr_bag", "scripts/tsr_report"]),
+        ("lib/" + PACKAGE, ["scripts/recorder_node", "scripts/foxglove_bridge", "scripts/tsr_bag",
+                                  "scripts/tsr_report"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -24,6 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "recorder_node = tsr_node_start:recorder_node",
+            "foxglove_bridge = tsr_node_start:foxglove_bridge",
             "tsr-bag = tsr_msgs_py.bag_cli:main",
             "tsr-report = tsr_msgs_py.report:main"
         ],

@@ -42,6 +42,10 @@ def recorder_node() -> int:
     return run("tsr_msgs_py.recorder_node")
 
 
+def foxglove_bridge() -> int:
+    return run("tsr_msgs_py.foxglove_bridge")
+
+
 if __name__ == "__main__":  # python -m tsr_node_start MODULE [ARGS...]
     if len(sys.argv) < 2:
         print("usage: python -m tsr_node_start MODULE [ARGS...]", file=sys.stderr)

@@ -1,0 +1,313 @@
+"""Foxglove live view: LiveSink (Foxglove SDK server) and the ROS FoxgloveBridge, checked with a real protocol
+client (the `websockets` package, not our code) that reads serverInfo / advertise, subscribes, takes the binary
+message-data frames and decodes their CDR with an independent decoder (mcap_ros2) from the advertised schema;
+and the shipped layout docs/foxglove/tsr_layout.json."""
+import json
+import socket
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from websockets.exceptions import InvalidStatus
+from websockets.sync.client import connect
+
+from cdr_helpers import serialize
+from conftest import spin_until
+from tsr_msgs_py import topics as T
+from tsr_msgs_py import views
+from tsr_msgs_py.bag_schema import message_definition
+from tsr_msgs_py.foxglove_live import SUBPROTOCOL, LiveError, LiveSink, cdr_leading_time_ns
+
+REPO = Path(__file__).resolve().parents[1]
+LAYOUT = REPO / "docs" / "foxglove" / "tsr_layout.json"
+JS = "sensor_msgs/msg/JointState"
+OLD_SUBPROTOCOL = "foxglove.websocket.v1"
+WAIT_S = 30.0  # failure bound only: every wait below ends as soon as its condition holds
+
+
+# --- a protocol client (websockets) ------------------------------------------------------------
+class Client:
+    """Foxglove WebSocket client over the `websockets` package: JSON ops and binary frames per the protocol."""
+
+    def __init__(self, url, subprotocols=(OLD_SUBPROTOCOL, SUBPROTOCOL)):
+        self._connect = connect(url, subprotocols=list(subprotocols), open_timeout=WAIT_S)
+        self.ws = None
+        self.server_info = None
+        self.channels = {}  # topic -> advertised channel
+        self.frames = []  # (opcode, bytes after the opcode)
+
+    def pump(self, timeout_s):
+        """Take what arrives within timeout_s (one frame at most)."""
+        try:
+            frame = self.ws.recv(timeout=timeout_s)
+        except TimeoutError:
+            return
+        if isinstance(frame, str):
+            msg = json.loads(frame)
+            if msg["op"] == "serverInfo":
+                self.server_info = msg
+            elif msg["op"] == "advertise":
+                self.channels.update({c["topic"]: c for c in msg["channels"]})
+        else:
+            self.frames.append((frame[0], frame[1:]))
+
+    def until(self, predicate, between=lambda: None):
+        deadline = time.monotonic() + WAIT_S
+        while not predicate():
+            assert time.monotonic() < deadline, "no answer from the server"
+            between()
+            self.pump(0.05)
+
+    def subscribe(self, topic, sub_id):
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": sub_id,
+                                                                       "channelId": self.channels[topic]["id"]}]}))
+
+    def message_data(self, sub_id):
+        """(log time ns, payload) of the message-data frames (opcode 0x01) of a subscription."""
+        out = []
+        for op, body in self.frames:
+            if op == 0x01 and struct.unpack_from("<I", body, 0)[0] == sub_id:
+                out.append((struct.unpack_from("<Q", body, 4)[0], body[12:]))
+        return out
+
+    def times(self):
+        return [struct.unpack_from("<Q", body, 0)[0] for op, body in self.frames if op == 0x02]
+
+    def __enter__(self):
+        self.ws = self._connect.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self._connect.__exit__(*exc)
+
+
+def decode(channel, payload):
+    """The payload decoded by mcap_ros2 from the schema the server advertised (not from our type support)."""
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+
+    schema = Schema(id=1, name=channel["schemaName"], encoding=channel["schemaEncoding"],
+                    data=channel["schema"].encode())
+    return DecoderFactory().decoder_for(channel["encoding"], schema)(payload)
+
+
+def state_cdr(t, x):
+    return serialize(views.State(t, x).to_msg())
+
+
+X = np.array([1400.0, -0.5, 0.25, 0.01, -0.1, 0.002])
+
+
+# --- the sink alone ----------------------------------------------------------------------------
+def test_sink_serves_a_state_that_an_independent_client_decodes():
+    with LiveSink(port=0) as sink:
+        sink.add_topic(T.STATE, JS)
+        with Client(sink.url) as client:
+            assert client.ws.subprotocol == SUBPROTOCOL
+            client.until(lambda: client.server_info is not None and T.STATE in client.channels)
+            assert "time" in client.server_info["capabilities"]
+            ch = client.channels[T.STATE]
+            assert (ch["encoding"], ch["schemaName"], ch["schemaEncoding"]) == ("cdr", JS, "ros2msg")
+            assert ch["schema"] == message_definition(JS)  # the text our bags store
+            client.subscribe(T.STATE, 3)
+            stamp_ns = 12_500_000_000
+            # the server takes the subscription asynchronously: log until a frame comes back
+            client.until(lambda: client.message_data(3),
+                         lambda: sink.log(T.STATE, JS, state_cdr(12.5, X), stamp_ns))
+            log_time, payload = client.message_data(3)[0]
+            msg = decode(ch, payload)
+            assert log_time == stamp_ns
+            assert list(msg.name) == list(views.STATE_JOINTS)
+            assert list(msg.position) == [X[0], X[2], X[4]] and list(msg.velocity) == [X[1], X[3], X[5]]
+            assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 500_000_000)
+            sink.broadcast_time(7_000_000_000)
+            client.until(lambda: client.times())
+            assert client.times()[-1] == 7_000_000_000
+
+
+def test_sink_refuses_the_old_subprotocol_name_alone():
+    """The SDK server speaks foxglove.sdk.v1 (wire-identical to foxglove.websocket.v1): a client offering
+    only the old name is refused in the handshake; the Foxglove app offers both (docs/foxglove.md)."""
+    with LiveSink(port=0) as sink:
+        with pytest.raises(InvalidStatus, match="400"):
+            connect(sink.url, subprotocols=[OLD_SUBPROTOCOL], open_timeout=WAIT_S)
+
+
+def test_bad_ports_and_hosts_are_one_line_errors():
+    with pytest.raises(LiveError, match="out of range"):
+        LiveSink(port=65536)
+    with pytest.raises(LiveError, match="out of range"):
+        LiveSink(port=-1)
+    with pytest.raises(LiveError, match="integer"):
+        LiveSink(port="8765")
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(LiveError, match="in use") as err:
+            LiveSink(port=port)
+        assert str(port) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_topic_keeps_its_type_and_leading_stamps_are_read():
+    with LiveSink(port=0) as sink:
+        sink.add_topic(T.STATE, JS)
+        with pytest.raises(LiveError, match="served as"):
+            sink.log(T.STATE, "geometry_msgs/msg/PoseStamped", b"\x00\x01\x00\x00" + bytes(8), 0)
+        assert sink.message_time_ns(JS, state_cdr(3.25, X)) == 3_250_000_000
+        assert sink.message_time_ns("std_msgs/msg/String", b"\x00\x01\x00\x00" + bytes(12)) is None
+    big_endian = b"\x00\x00\x00\x00" + struct.pack(">iI", 5, 7)
+    assert cdr_leading_time_ns(big_endian) == 5_000_000_007
+    assert cdr_leading_time_ns(b"\x00\x01\x00\x00\x01") is None  # too short
+
+
+# --- the ROS bridge ----------------------------------------------------------------------------
+@pytest.mark.parametrize("executor_kind", ["single_threaded", "events"])
+def test_bridge_serves_published_states_with_their_stamps(ros_context, executor_kind):
+    """A plain rclpy publisher -> FoxgloveBridge -> websocket client: names and values survive, the log time is
+    the state's stamp (simulated time), /clock becomes the server's time. Both executors the runner uses."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from tsr_msgs_py.foxglove_bridge import start_bridge
+
+    bridge = start_bridge(0, topics=[T.STATE, T.TRAJECTORY], context=ros_context)
+    node = rclpy.create_node("fake_plant", context=ros_context)
+    executor = (SingleThreadedExecutor if executor_kind == "single_threaded" else EventsExecutor)(context=ros_context)
+    try:
+        pub = node.create_publisher(JointState, T.STATE, T.STATE_QOS)
+        clock_pub = node.create_publisher(Clock, T.CLOCK, T.CLOCK_QOS)
+        executor.add_node(bridge)
+        executor.add_node(node)
+        assert spin_until(executor, lambda: pub.get_subscription_count() >= 1
+                          and clock_pub.get_subscription_count() >= 1, WAIT_S)
+        k = [0]
+
+        def publish_and_spin():
+            k[0] += 1
+            clock_pub.publish(Clock(clock=views.seconds_to_stamp(0.1 * k[0])))
+            pub.publish(views.State(0.1 * k[0] + 0.05, X).to_msg())  # not the clock's time: the stamp counts
+            executor.spin_once(timeout_sec=0.01)
+
+        with Client(bridge.url) as client:
+            client.until(lambda: {T.STATE, T.TRAJECTORY} <= set(client.channels))
+            assert T.CLOCK not in client.channels  # listened to for the time, not served: not in `topics`
+            client.subscribe(T.STATE, 1)
+            client.until(lambda: client.message_data(1) and client.times(), publish_and_spin)
+        for log_time, payload in client.message_data(1):
+            msg = decode(client.channels[T.STATE], payload)
+            assert list(msg.name) == list(views.STATE_JOINTS)
+            assert list(msg.position) == [X[0], X[2], X[4]]
+            assert log_time == msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        assert all(t % 100_000_000 == 0 and 0 < t <= round(0.1 * k[0] * 1e9) for t in client.times())
+        assert bridge.counts()[T.STATE] >= len(client.message_data(1))
+    finally:
+        executor.shutdown()
+        bridge.destroy_node()
+        node.destroy_node()
+
+
+def test_start_bridge_refuses_bad_parameters(ros_context):
+    from tsr_msgs_py.foxglove_bridge import start_bridge
+    from tsr_msgs_py.params import ParameterRefused
+
+    with pytest.raises(ParameterRefused, match="port=70000: out of range"):
+        start_bridge(70000, context=ros_context)
+    with pytest.raises(ParameterRefused, match="not TSR topics: /nope"):
+        start_bridge(0, topics=["/nope"], context=ros_context)
+
+
+def _bridge_exe():
+    """lib/tsr_msgs_py/foxglove_bridge: what `ros2 run tsr_msgs_py foxglove_bridge` runs."""
+    return Path(sys.prefix) / "lib" / "tsr_msgs_py" / "foxglove_bridge"
+
+
+@pytest.mark.parametrize("args, named", [(["-p", "port:=70000"], "port=70000"), (["-p", "port:=abc"], "port"),
+                                          (["-p", "topics:=[/nope]"], "/nope")])
+def test_executable_bad_parameters_exit_2_one_line(args, named):
+    out = subprocess.run([str(_bridge_exe()), "--ros-args", *args], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and named in lines[0] and lines[0].startswith("foxglove_bridge: refused parameters:")
+
+
+def test_executable_port_in_use_exit_2_one_line():
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        out = subprocess.run([str(_bridge_exe()), "--ros-args", "-p", f"port:={port}"], capture_output=True,
+                             text=True, timeout=60)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "in use" in lines[0] and str(port) in lines[0]
+
+
+# --- the shipped layout ------------------------------------------------------------------------
+def _layout_topics(node, found):
+    """Every topic a layout names: message paths ('/topic.field...'), topicToRender, 3D topic keys."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if key == "topics" and isinstance(value, dict):
+                found.update(value)
+            if key in ("value", "topicToRender", "topicPath") and isinstance(value, str) and value.startswith("/"):
+                found.add(_path_topic(value))
+            _layout_topics(value, found)
+    elif isinstance(node, list):
+        for item in node:
+            _layout_topics(item, found)
+    return found
+
+
+def _path_topic(path):
+    """'/tsr/state.position[0]' -> '/tsr/state' (topic names have no '.', '[' or '{')."""
+    for i, ch in enumerate(path):
+        if ch in ".[{":
+            return path[:i]
+    return path
+
+
+def test_layout_parses_and_names_only_topics_we_publish():
+    layout = json.loads(LAYOUT.read_text())
+    panels = layout["configById"]
+    named = _layout_topics(panels, set())
+    assert named and named <= set(T.TOPIC_TYPES), named - set(T.TOPIC_TYPES)
+    for path in _x_paths(panels):
+        assert _path_topic(path) in T.TOPIC_TYPES, path
+    # every panel id in the mosaic has a config, and every config is placed
+    assert _mosaic_ids(layout["layout"]) == set(panels)
+    kinds = {pid.split("!")[0] for pid in panels}
+    assert {"Plot", "3D", "DiagnosticSummary", "DiagnosticStatusPanel"} <= kinds
+    three_d = next(c for pid, c in panels.items() if pid.startswith("3D!"))
+    assert three_d["followTf"] == views.FRAME_ID
+    assert {T.TETHER_MARKER, T.ROBOT_POSE} <= {t for t, s in three_d["topics"].items() if s.get("visible")}
+    plotted = {_path_topic(p["value"]) for pid, c in panels.items() if pid.startswith("Plot!") for p in c["paths"]}
+    assert {T.STATE, T.TRAJECTORY, T.COMMAND, T.DEPLOYER_STATE} <= plotted
+
+
+def _x_paths(panels):
+    for config in panels.values():
+        for p in config.get("paths", []):
+            if "xValuePath" in p:
+                yield p["xValuePath"]
+        if config.get("xAxisPath"):
+            yield config["xAxisPath"]["value"]
+
+
+def _mosaic_ids(node):
+    if isinstance(node, str):
+        return {node}
+    return _mosaic_ids(node["first"]) | _mosaic_ids(node["second"])
+
+
+def test_layout_file_is_what_its_generator_writes():
+    out = subprocess.run([sys.executable, str(LAYOUT.parent / "make_layout.py"), "--check"], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stdout + out.stderr
