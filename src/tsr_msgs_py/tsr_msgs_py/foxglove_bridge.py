@@ -16,6 +16,7 @@ bridge always listens to /clock for that; it serves /clock as a topic only if `t
 """
 from __future__ import annotations
 
+import json
 import sys
 from typing import Iterable
 
@@ -66,7 +67,9 @@ class FoxgloveBridge(Node):
         try:
             values = declare_parameters(self, PARAMS)
             self.topics = check_topics(values["topics"])
-            self.sink = LiveSink(port=values["port"], host=values["host"])  # LiveError: port in use, bad host
+            # every channel exists before the server accepts a client (LiveSink.__init__)
+            self.sink = LiveSink(port=values["port"], host=values["host"],  # LiveError: port in use, bad host
+                                 topics={t: T.TOPIC_TYPES[t][0] for t in self.topics})
         except BaseException:
             super().destroy_node()  # a refused start leaves no node behind in the caller's context
             raise
@@ -74,7 +77,6 @@ class FoxgloveBridge(Node):
         self._subs = {}
         for topic in self.topics:
             type_name, qos = T.TOPIC_TYPES[topic]
-            self.sink.add_topic(topic, type_name)
             self._subscribe(topic, type_name, qos)
         if T.CLOCK not in self._subs:
             self._subscribe(T.CLOCK, T.TOPIC_TYPES[T.CLOCK][0], T.CLOCK_QOS, serve=False)
@@ -122,12 +124,19 @@ class FoxgloveBridge(Node):
         return self.sink.counts()
 
     def close(self) -> None:
-        """Stop the server (idempotent); the node stays until destroy_node()."""
+        """Stop the server and log what it served (idempotent); the node stays until destroy_node()."""
+        if self.sink is None or self.sink.closed:
+            return
+        counts = self.sink.counts()
         self.sink.close()
+        line = f"served {sum(counts.values())} messages: {json.dumps(counts)}"
+        try:
+            self.get_logger().info(line)
+        except Exception:  # logging already shut down (stop signal)
+            print(f"[{self.get_name()}] {line}", file=sys.stderr, flush=True)
 
     def destroy_node(self):
-        if self.sink is not None:
-            self.sink.close()
+        self.close()
         return super().destroy_node()
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import re
 import struct
 import threading
+from typing import Mapping
 
 from .bag_schema import MESSAGE_ENCODING, SCHEMA_ENCODING, BagError, message_definition, normalize_type
 
@@ -78,7 +79,10 @@ class LiveSink:
     topic keeps its first type. `port=0` binds any free port (see .port)."""
 
     def __init__(self, port: int = DEFAULT_PORT, host: str = DEFAULT_HOST, name: str = SERVER_NAME,
-                 message_backlog_size: int | None = None):
+                 topics: Mapping[str, str] | None = None, message_backlog_size: int | None = None):
+        """topics: {topic: type} advertised from the start. Give every topic known up front here: a channel
+        added while a client connects can be advertised to it before the server takes its subscription
+        (seen with foxglove-sdk 0.30.3: "attempted to subscribe to unknown channel", no data on it)."""
         import foxglove
         from foxglove.websocket import Capability
 
@@ -87,26 +91,30 @@ class LiveSink:
             raise LiveError(f"host {host!r}: expected a host name or address")
         self._foxglove = foxglove
         self._context = foxglove.Context()  # private: channels of this sink go to this server only
-        try:
-            self._server = foxglove.start_server(name=name, host=host, port=port, context=self._context,
-                                                 capabilities=[Capability.Time],
-                                                 message_backlog_size=message_backlog_size)
-        except (RuntimeError, OverflowError, ValueError) as exc:
-            raise LiveError(f"cannot serve on {host}:{port}: {_sdk_reason(exc)}") from None
-        self.host = host
-        self.port = int(self._server.port)
         self._lock = threading.Lock()
         self._channels: dict[str, tuple[str, object]] = {}  # topic -> (type, channel)
         self._stamp_first: dict[str, bool] = {}
         self._counts: dict[str, int] = {}
         self.closed = False
+        for topic, type_name in (topics or {}).items():
+            self._channel_locked(topic, normalize_type(type_name))
+        try:
+            self._server = foxglove.start_server(name=name, host=host, port=port, context=self._context,
+                                                 capabilities=[Capability.Time],
+                                                 message_backlog_size=message_backlog_size)
+        except (RuntimeError, OverflowError, ValueError) as exc:
+            for _, channel in self._channels.values():
+                channel.close()
+            raise LiveError(f"cannot serve on {host}:{port}: {_sdk_reason(exc)}") from None
+        self.host = host
+        self.port = int(self._server.port)
 
     @property
     def url(self) -> str:
         return f"ws://{self.host}:{self.port}"
 
     def add_topic(self, topic: str, type_name: str) -> None:
-        """Advertise a topic now (idempotent for the same type)."""
+        """Advertise a topic now (idempotent for the same type); see __init__ on clients connecting meanwhile."""
         with self._lock:
             self._channel_locked(topic, normalize_type(type_name))
 
