@@ -311,3 +311,80 @@ def test_layout_file_is_what_its_generator_writes():
     out = subprocess.run([sys.executable, str(LAYOUT.parent / "make_layout.py"), "--check"], capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+# --- a real run, watched live ------------------------------------------------------------------
+def test_a_sil_run_served_by_the_bridge_executable(ros_context, reference_plan):
+    """foxglove_bridge (its own process, any free port) serving a tsr-sil run (saved plan): the client decodes the
+    plan, states stamped in simulated time and in order, the tether marker and the deployer's tension stream."""
+    import re
+    import select
+    import signal
+
+    bridge = subprocess.Popen([str(_bridge_exe()), "--ros-args", "-p", "port:=0"], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT)
+    sil = None
+    try:
+        buf, deadline, port = b"", time.monotonic() + WAIT_S, None
+        while port is None and time.monotonic() < deadline and bridge.poll() is None:
+            if select.select([bridge.stdout], [], [], 0.1)[0]:
+                buf += bridge.stdout.read1(4096)
+                m = re.search(rb"Foxglove live view on ws://127\.0\.0\.1:(\d+)", buf)
+                port = int(m.group(1)) if m else None
+        assert port is not None, buf.decode(errors="replace")
+        wanted = {T.STATE: 1, T.TRAJECTORY: 2, T.TETHER_MARKER: 3, T.DEPLOYER_STATE: 4}
+        with Client(f"ws://127.0.0.1:{port}") as client:
+            client.until(lambda: set(T.TOPIC_TYPES) <= set(client.channels))
+            for topic, sub_id in wanted.items():
+                client.subscribe(topic, sub_id)
+            sil = subprocess.Popen([sys.executable, "-m", "tsr_controller.sil", "--plan", str(reference_plan),
+                                    "--quiet", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            finished = time.monotonic() + 600  # failure bound for a loaded machine
+            while sil.poll() is None:
+                assert time.monotonic() < finished, "tsr-sil did not finish"
+                client.pump(0.05)
+            client.until(lambda: all(client.message_data(i) for i in wanted.values()))
+        out, err = sil.communicate(timeout=60)
+        assert sil.returncode == 0, err[-2000:]
+        tf_ns = round(json.loads(out)["sim_time_s"] * 1e9)
+        plan = decode(client.channels[T.TRAJECTORY], client.message_data(2)[0][1])
+        assert list(plan.joint_names) == list(views.STATE_JOINTS) and len(plan.points) > 100
+        stamps = []
+        for log_time, payload in client.message_data(1):
+            msg = decode(client.channels[T.STATE], payload)
+            assert list(msg.name) == list(views.STATE_JOINTS) and len(msg.position) == 3
+            stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+            assert log_time == stamps[-1]  # simulated time, not wall time
+        assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+        assert 0 <= stamps[0] and stamps[-1] <= tf_ns
+        marker = decode(client.channels[T.TETHER_MARKER], client.message_data(3)[-1][1])
+        assert marker.header.frame_id == views.FRAME_ID and len(marker.points) >= 3
+        deployer = decode(client.channels[T.DEPLOYER_STATE], client.message_data(4)[-1][1])
+        assert list(deployer.name) == ["l0"] and len(deployer.effort) == 1
+    finally:
+        if sil is not None and sil.poll() is None:
+            sil.kill()
+            sil.communicate()
+        bridge.send_signal(signal.SIGINT)
+        rest = bridge.communicate(timeout=60)[0]
+    assert bridge.returncode == 0, rest.decode(errors="replace")
+    assert b"served " in rest
+
+
+def test_advertised_schemas_are_the_reference_bags():
+    """Same schema names and texts live as in the shipped bag (what Foxglove's bag reader parsed)."""
+    from mcap.reader import make_reader
+
+    with open(REPO / "bags" / "chapter_closed_loop.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    in_bag = {ch.topic: summary.schemas[ch.schema_id] for ch in summary.channels.values()}
+    served = {t: ty for t, (ty, _) in T.TOPIC_TYPES.items() if t in in_bag}
+    assert served
+    with LiveSink(port=0, topics=served) as sink:
+        with Client(sink.url) as client:
+            client.until(lambda: set(served) <= set(client.channels))
+    for topic, schema in in_bag.items():
+        if topic in served:
+            ch = client.channels[topic]
+            assert (ch["schemaName"], ch["schemaEncoding"], ch["schema"]) == (schema.name, schema.encoding,
+                                                                              schema.data.decode()), topic
