@@ -22,14 +22,16 @@ PLAN, FLOWN, TRUTH, APPLIED = "#9e9e9e", "#1f77b4", "#2ca02c", "#d62728"  # one 
 def series(value, label, color, stamp=True, **extra):
     s = {"value": value, "enabled": True, "label": label, "color": color}
     if stamp:
-        s["timestampMethod"] = "headerStamp"  # simulated time, in bags and live alike
+        # the log time: simulated time live (foxglove_bridge), the wall receive time in tsr-sil's bags. The
+        # header stamp (always simulated) would lie outside a bag's wall-time range and show nothing.
+        s["timestampMethod"] = "receiveTime"
     s.update(extra)
     return s
 
 
 def time_plot(title, paths, y_label):
     return {"title": title, "paths": paths, "xAxisVal": "timestamp", "showLegend": True, "legendDisplay": "top",
-            "isSynced": True, "yAxisLabel": y_label, "xAxisLabel": "simulated time [s]"}
+            "isSynced": True, "yAxisLabel": y_label, "xAxisLabel": "log time [s]"}
 
 
 def plan_vs_flown(title, joint, y_label):
