@@ -214,6 +214,20 @@ def test_bridge_serves_published_states_with_their_stamps(ros_context, executor_
         node.destroy_node()
 
 
+def test_bridge_parameters_are_read_at_start_only(ros_context):
+    from rclpy.parameter import Parameter
+
+    from tsr_msgs_py.foxglove_bridge import start_bridge
+
+    bridge = start_bridge(0, context=ros_context)
+    try:
+        result = bridge.set_parameters([Parameter("port", value=9999)])[0]
+        assert not result.successful and "restart" in result.reason
+        assert bridge.get_parameter("port").value == 0 and bridge.port > 0
+    finally:
+        bridge.destroy_node()
+
+
 def test_start_bridge_refuses_bad_parameters(ros_context):
     from tsr_msgs_py.foxglove_bridge import start_bridge
     from tsr_msgs_py.params import ParameterRefused

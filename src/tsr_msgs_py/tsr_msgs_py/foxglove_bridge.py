@@ -80,7 +80,18 @@ class FoxgloveBridge(Node):
             self._subscribe(topic, type_name, qos)
         if T.CLOCK not in self._subs:
             self._subscribe(T.CLOCK, T.TOPIC_TYPES[T.CLOCK][0], T.CLOCK_QOS, serve=False)
+        self.add_on_set_parameters_callback(self._refuse_changes)
         self.get_logger().info(f"Foxglove live view on {self.url} ({len(self.topics)} topics)")
+
+    @staticmethod
+    def _refuse_changes(params):
+        from rcl_interfaces.msg import SetParametersResult
+
+        names = [p.name for p in params if p.name in {spec.name for spec in PARAMS}]
+        if names:
+            return SetParametersResult(successful=False,
+                                       reason=f"{', '.join(names)}: read at start only; restart the bridge")
+        return SetParametersResult(successful=True)
 
     @property
     def url(self) -> str:
