@@ -330,10 +330,15 @@ def test_layout_file_is_what_its_generator_writes():
 # --- a real run, watched live ------------------------------------------------------------------
 def test_a_sil_run_served_by_the_bridge_executable(ros_context, reference_plan):
     """foxglove_bridge (its own process, any free port) serving a tsr-sil run (saved plan): the client decodes the
-    plan, states stamped in simulated time and in order, the tether marker and the deployer's tension stream."""
+    plan, states stamped in simulated time and in order, the tether marker and the deployer's tension stream;
+    the run's result is bit-identical to the same run unwatched."""
     import re
     import select
     import signal
+
+    sil_argv = [sys.executable, "-m", "tsr_controller.sil", "--plan", str(reference_plan), "--quiet", "--json"]
+    unwatched = subprocess.run(sil_argv, capture_output=True, text=True, timeout=600)
+    assert unwatched.returncode == 0, unwatched.stderr[-2000:]
 
     bridge = subprocess.Popen([str(_bridge_exe()), "--ros-args", "-p", "port:=0"], stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT)
@@ -351,8 +356,7 @@ def test_a_sil_run_served_by_the_bridge_executable(ros_context, reference_plan):
             client.until(lambda: set(T.TOPIC_TYPES) <= set(client.channels))
             for topic, sub_id in wanted.items():
                 client.subscribe(topic, sub_id)
-            sil = subprocess.Popen([sys.executable, "-m", "tsr_controller.sil", "--plan", str(reference_plan),
-                                    "--quiet", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            sil = subprocess.Popen(sil_argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             finished = time.monotonic() + 600  # failure bound for a loaded machine
             while sil.poll() is None:
                 assert time.monotonic() < finished, "tsr-sil did not finish"
@@ -360,7 +364,9 @@ def test_a_sil_run_served_by_the_bridge_executable(ros_context, reference_plan):
             client.until(lambda: all(client.message_data(i) for i in wanted.values()))
         out, err = sil.communicate(timeout=60)
         assert sil.returncode == 0, err[-2000:]
-        tf_ns = round(json.loads(out)["sim_time_s"] * 1e9)
+        watched, alone = json.loads(out), json.loads(unwatched.stdout)
+        assert (watched["final_state"], watched["fuel"]) == (alone["final_state"], alone["fuel"])
+        tf_ns = round(watched["sim_time_s"] * 1e9)
         plan = decode(client.channels[T.TRAJECTORY], client.message_data(2)[0][1])
         assert list(plan.joint_names) == list(views.STATE_JOINTS) and len(plan.points) > 100
         stamps = []
