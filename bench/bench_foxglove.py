@@ -1,8 +1,9 @@
 """Foxglove live view benchmarks (JSON lines), each with a websockets client subscribed to every channel:
 - sink: LiveSink.log of one state CDR message as fast as possible (msgs/s logged, and received by the client);
 - bridge: publisher and FoxgloveBridge on one SingleThreadedExecutor (msgs/s through the bridge);
-- sil: tsr-sil (in-process, saved plan) with no bridge vs a foxglove_bridge process serving it, and in-process
-  (`tsr-sil --foxglove PORT`) once the runner has that option; runs interleaved (off, on, off, on, ...),
+- sil: tsr-sil (in-process, saved plan) with no bridge, with an idle participant on the domain (a recorder of
+  a topic nobody publishes), with a foxglove_bridge process serving it, and in-process (`tsr-sil --foxglove
+  PORT`) once the runner has that option; runs interleaved (off, idle, process, off, ...),
   median / min / max of the real-time factor and the slow-down ratio of the medians. The machine is shared:
   compare ratios within one run.
 
@@ -10,6 +11,7 @@
 """
 import json
 import os
+import signal
 import socket
 import statistics
 import struct
@@ -237,12 +239,17 @@ def _sil_once(plan, mode, tmp):
     bridge = client = None
     argv = [str(Path(sys.executable).parent / "tsr-sil"), "--deviation", "--json", "--quiet", "--plan", plan]
     port = free_port()
-    if mode == "process":
+    if mode == "idle_participant":  # another participant on the domain that takes none of the run's topics
+        bridge = subprocess.Popen([str(Path(sys.executable).parent / "tsr-bag"), "record", "--out",
+                                   os.path.join(tmp, "idle.mcap"), "--topics", "/tsr/not_published"], env=env,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        time.sleep(2.0)  # started and discovered (it prints nothing to wait for)
+    elif mode == "process":
         bridge = subprocess.Popen([str(Path(sys.prefix) / "lib" / "tsr_msgs_py" / "foxglove_bridge"), "--ros-args",
                                    "-p", f"port:={port}"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     elif mode == "in_process":
         argv += ["--foxglove", str(port)]
-    if mode != "off":
+    if mode in ("process", "in_process"):
         client = CountingClient(port)
         client.start()
         if mode == "process":
@@ -258,7 +265,7 @@ def _sil_once(plan, mode, tmp):
             client.finish()
         served = None
         if bridge is not None:
-            bridge.terminate()
+            bridge.send_signal(signal.SIGINT)
             _, err = bridge.communicate(timeout=30)
             line = next((ln for ln in err.decode(errors="replace").splitlines() if "served " in ln), "")
             served = json.loads(line.split(" messages: ", 1)[1]) if " messages: " in line else None
@@ -272,7 +279,9 @@ def sil_slowdown(reps=3):
     plan = os.path.join(tmp, "plan.npz")
     subprocess.run([sys.executable, "-m", "tsr_planner.cli", "--out", plan, "--quiet"], check=True,
                    stdout=subprocess.DEVNULL)
-    modes = ["off", "process"] + (["in_process"] if _sil_has_foxglove_option() else [])
+    # idle_participant: measured here, a run alone on its domain was slower than one with any other participant
+    # present (even one taking none of its topics); the bridge's own cost is its ratio to that
+    modes = ["off", "idle_participant", "process"] + (["in_process"] if _sil_has_foxglove_option() else [])
     rtf = {m: [] for m in modes}
     streams = {m: [] for m in modes}
     for _ in range(reps):
@@ -280,13 +289,13 @@ def sil_slowdown(reps=3):
             s, state = _sil_once(plan, m, tmp)
             rtf[m].append(s["real_time_factor"])
             streams[m].append(state)
-    off = statistics.median(rtf["off"])
+    off, idle = statistics.median(rtf["off"]), statistics.median(rtf["idle_participant"])
     for m in modes:
         med = statistics.median(rtf[m])
         line = {"bench": "foxglove_sil", "bridge": m, "runs": reps, "median_real_time_factor": round(med, 1),
                 "min_real_time_factor": round(min(rtf[m]), 1), "max_real_time_factor": round(max(rtf[m]), 1),
-                "slowdown_vs_off": round(off / med, 3)}
-        if m != "off":  # /tsr/state per run: published by the plant, served by the bridge, received by the client
+                "slowdown_vs_off": round(off / med, 3), "slowdown_vs_idle_participant": round(idle / med, 3)}
+        if m in ("process", "in_process"):  # /tsr/state per run: published by the plant, served by the bridge, received by the client
             line["state_published_served_received"] = [[d["published"], d["served"], d["received"]]
                                                         for d in streams[m]]
         print(json.dumps(line), flush=True)
