@@ -129,6 +129,29 @@ def test_sink_serves_a_state_that_an_independent_client_decodes():
             assert client.times()[-1] == 7_000_000_000
 
 
+def test_a_late_client_gets_the_last_latched_message(caplog):
+    """The plan is sent once at the start of a run: a viewer that subscribes later still gets it."""
+    traj = "trajectory_msgs/msg/JointTrajectory"
+    with LiveSink(port=0, topics={T.TRAJECTORY: traj, T.STATE: JS}, latched=[T.TRAJECTORY]) as sink:
+        t = np.linspace(0.0, 10.0, 5)
+        plan = views.Trajectory(t, np.tile(X, (5, 1)), np.zeros((5, 4)))
+        sink.log(T.TRAJECTORY, traj, serialize(plan.to_msg()), 0)
+        sink.log(T.STATE, JS, state_cdr(1.0, X), 1_000_000_000)  # not latched: gone for a late client
+        with Client(sink.url) as client:
+            client.until(lambda: {T.TRAJECTORY, T.STATE} <= set(client.channels))
+            client.subscribe(T.TRAJECTORY, 5)
+            client.subscribe(T.STATE, 6)
+            client.until(lambda: client.message_data(5))
+            client.pump(0.2)
+            log_time, payload = client.message_data(5)[0]
+            msg = decode(client.channels[T.TRAJECTORY], payload)
+            assert log_time == 0 and len(msg.points) == 5 and list(msg.joint_names) == list(views.STATE_JOINTS)
+            assert not client.message_data(6)
+            client.ws.send(json.dumps({"op": "unsubscribe", "subscriptionIds": [5, 6]}))
+            client.pump(0.3)
+    assert "Callback failed" not in caplog.text  # the SDK's report (Python logging) of a listener error
+
+
 def test_sink_refuses_the_old_subprotocol_name_alone():
     """The SDK server speaks foxglove.sdk.v1 (wire-identical to foxglove.websocket.v1): a client offering
     only the old name is refused in the handshake; the Foxglove app offers both (docs/foxglove.md)."""

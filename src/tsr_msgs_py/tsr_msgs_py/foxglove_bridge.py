@@ -12,7 +12,8 @@ rclpy's EventsExecutor alike.
 
 Log time of a message = its own stamp (simulated time: every TSR type starts with a header or a Time),
 else the last /clock seen; every /clock message is also broadcast as the viewer's current time. The
-bridge always listens to /clock for that; it serves /clock as a topic only if `topics` names it.
+bridge always listens to /clock for that; it serves /clock as a topic only if `topics` names it. The latched
+(transient-local) topics are re-sent to each new subscriber (LiveSink `latched`).
 """
 from __future__ import annotations
 
@@ -69,7 +70,9 @@ class FoxgloveBridge(Node):
             self.topics = check_topics(values["topics"])
             # every channel exists before the server accepts a client (LiveSink.__init__)
             self.sink = LiveSink(port=values["port"], host=values["host"],  # LiveError: port in use, bad host
-                                 topics={t: T.TOPIC_TYPES[t][0] for t in self.topics})
+                                 topics={t: T.TOPIC_TYPES[t][0] for t in self.topics},
+                                 latched=[t for t in self.topics
+                                          if T.TOPIC_TYPES[t][1].durability == DurabilityPolicy.TRANSIENT_LOCAL])
         except BaseException:
             super().destroy_node()  # a refused start leaves no node behind in the caller's context
             raise

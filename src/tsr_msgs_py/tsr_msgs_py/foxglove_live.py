@@ -20,7 +20,9 @@ from __future__ import annotations
 import re
 import struct
 import threading
-from typing import Mapping
+from typing import Iterable, Mapping
+
+from foxglove.websocket import ServerListener
 
 from .bag_schema import MESSAGE_ENCODING, SCHEMA_ENCODING, BagError, message_definition, normalize_type
 
@@ -79,10 +81,14 @@ class LiveSink:
     topic keeps its first type. `port=0` binds any free port (see .port)."""
 
     def __init__(self, port: int = DEFAULT_PORT, host: str = DEFAULT_HOST, name: str = SERVER_NAME,
-                 topics: Mapping[str, str] | None = None, message_backlog_size: int | None = None):
+                 topics: Mapping[str, str] | None = None, latched: Iterable[str] = (),
+                 message_backlog_size: int | None = None):
         """topics: {topic: type} advertised from the start. Give every topic known up front here: a channel
         added while a client connects can be advertised to it before the server takes its subscription
-        (seen with foxglove-sdk 0.30.3: "attempted to subscribe to unknown channel", no data on it)."""
+        (seen with foxglove-sdk 0.30.3: "attempted to subscribe to unknown channel", no data on it).
+        latched: topics whose last message is logged again when a client subscribes (the plan and the status
+        topics are sent once; a viewer that connects later would never see them otherwise). The other
+        subscribers of that channel get it again too."""
         import foxglove
         from foxglove.websocket import Capability
 
@@ -96,11 +102,13 @@ class LiveSink:
         self._stamp_first: dict[str, bool] = {}
         self._counts: dict[str, int] = {}
         self.closed = False
+        self._latched = set(latched)
+        self._last: dict[str, tuple[bytes, int]] = {}  # latched topic -> (data, log time)
         for topic, type_name in (topics or {}).items():
             self._channel_locked(topic, normalize_type(type_name))
         try:
             self._server = foxglove.start_server(name=name, host=host, port=port, context=self._context,
-                                                 capabilities=[Capability.Time],
+                                                 capabilities=[Capability.Time], server_listener=_Listener(self),
                                                  message_backlog_size=message_backlog_size)
         except (RuntimeError, OverflowError, ValueError) as exc:
             for _, channel in self._channels.values():
@@ -139,10 +147,20 @@ class LiveSink:
 
     def log(self, topic: str, type_name: str, data: bytes, log_time_ns: int) -> None:
         """Serve one raw CDR message (with its 4-byte encapsulation header) at log time `log_time_ns`."""
+        data, log_time_ns = bytes(data), int(log_time_ns)
         with self._lock:
             channel = self._channel_locked(topic, normalize_type(type_name))
             self._counts[topic] += 1
-        channel.log(bytes(data), log_time=int(log_time_ns))
+            if topic in self._latched:
+                self._last[topic] = (data, log_time_ns)
+        channel.log(data, log_time=log_time_ns)
+
+    def _resend_latched(self, topic: str) -> None:
+        with self._lock:
+            last = self._last.get(topic) if not self.closed else None
+            channel = self._channels.get(topic, (None, None))[1]
+        if last is not None and channel is not None:
+            channel.log(last[0], log_time=last[1])
 
     def message_time_ns(self, type_name: str, data: bytes) -> int | None:
         """The simulated time a message holds for (its leading stamp), or None if its type has none."""
@@ -181,6 +199,17 @@ class LiveSink:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class _Listener(ServerListener):
+    """Server callbacks (SDK threads): a new subscription to a latched topic gets its last message; the
+    other callbacks keep the protocol's defaults (do nothing)."""
+
+    def __init__(self, sink: LiveSink):
+        self._sink = sink
+
+    def on_subscribe(self, client, channel) -> None:
+        self._sink._resend_latched(channel.topic)
 
 
 def _sdk_reason(exc: BaseException) -> str:
