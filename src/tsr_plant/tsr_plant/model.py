@@ -172,10 +172,25 @@ def point_C(x) -> np.ndarray:
     return np.array([l * math.cos(th), -l * math.sin(th)])
 
 
+def velocity_C(x) -> np.ndarray:
+    """Velocity of C in the orbital frame, [vx, vz] (time derivative of point_C)."""
+    l, l_dot, th, th_dot = float(x[0]), float(x[1]), float(x[2]), float(x[3])
+    c, s = math.cos(th), math.sin(th)
+    return np.array([l_dot * c - l * th_dot * s, -l_dot * s - l * th_dot * c])
+
+
 def point_B(x, d: float = Params.d) -> np.ndarray:
     """Robot centre of mass B in the orbital frame, [x, z] (eq. 5.19)."""
     ph = float(x[4])
     return point_C(x) + d * np.array([math.cos(ph), -math.sin(ph)])
+
+
+def body_to_orbital(f_body, phi: float) -> np.ndarray:
+    """A body-frame vector [along x_B, along z_B] in the orbital frame [x, z]: R_F(phi) f_body
+    (the thrust rotation of `tether_force` and the beads plant)."""
+    c, s = math.cos(phi), math.sin(phi)
+    fx, fz = float(f_body[0]), float(f_body[1])
+    return np.array([fx * c + fz * s, -fx * s + fz * c])
 
 
 def state_from_point_C(x_c: float, z_c: float) -> tuple[float, float]:
