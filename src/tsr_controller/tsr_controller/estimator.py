@@ -67,13 +67,13 @@ class EstimatorConfig:
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ModelError(f"estimator {f.name}={v!r} must be a finite number")
-        positive = ("period_s", "mass_kg", "inertia_kgm2", "force_psd", "initial_position_std_m", "initial_velocity_std_mps",
-                    "initial_force_std_N")
+        positive = ("period_s", "mass_kg", "inertia_kgm2", "force_psd", "initial_position_std_m",
+                    "initial_velocity_std_mps", "initial_force_std_N")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ModelError(f"estimator {name}={getattr(self, name)} must be > 0")
-        for name in ("cb_offset_m", "attitude_arm_m", "omega_radps", "position_std_m", "velocity_std_mps", "phi_std_rad",
-                     "phi_dot_std_radps", "accel_psd", "tension_pseudo_std_N"):
+        for name in ("cb_offset_m", "attitude_arm_m", "omega_radps", "position_std_m", "velocity_std_mps",
+                     "phi_std_rad", "phi_dot_std_radps", "accel_psd", "tension_pseudo_std_N"):
             if getattr(self, name) < 0:
                 raise ModelError(f"estimator {name}={getattr(self, name)} must be >= 0")
         if int(self.max_latency_periods) != self.max_latency_periods or not 0 <= self.max_latency_periods <= 1000:
