@@ -7,7 +7,7 @@ import pytest
 
 from tsr_controller.approach_inputs import ApproachInputs
 from tsr_controller.estimator import EstimatorConfig, LineForceEstimator
-from tsr_controller.estimator_check import fly
+from tsr_controller.estimator_check import bowing_profile, fly
 from tsr_plant.model import ModelError, Params
 from tsr_plant.navigation import (TYPICAL_DEPLOYER_NOISE_STD, TYPICAL_NAV_NOISE_STD, DeployerReading, NavReading,
                                   NavSensorConfig)
@@ -62,6 +62,24 @@ def test_reel_tension_pseudo_measurement_helps_on_a_taut_line(noisy_flight):
     with_p = np.median(np.hypot(*(r.f_est - r.f_true)[m].T))
     without = np.median(np.hypot(*(noisy_flight.f_est - noisy_flight.f_true)[m].T))
     assert with_p < 0.8 * without  # measured 0.0079 vs 0.0119 N
+
+
+def test_on_a_bowed_line_the_force_direction_is_tracked_and_the_chord_pseudo_measurement_misleads():
+    """Sideways thrust for 120 s (N = 20): the line at C turns ~27 deg off the chord and T_P ~ 2 T_C. The filter
+    does not assume a direction; the reel-tension pseudo-measurement along the chord does, and is biased."""
+    sensor = NavSensorConfig(**NOISY, seed=1)
+    nav_only = fly(n_beads=20, duration_s=120.0, sensor=sensor, profile=bowing_profile)
+    pseudo = fly(n_beads=20, duration_s=120.0, sensor=sensor, profile=bowing_profile,
+                 estimator=EstimatorConfig(tension_pseudo_std_N=0.02))
+    r = nav_only
+    chord = -r.r_true[-1] / np.hypot(*r.r_true[-1])
+    off_chord = np.degrees(np.arccos(chord @ r.f_true[-1] / np.hypot(*r.f_true[-1])))
+    assert off_chord > 15.0 and r.tension_P[-1] > 1.5 * r.tension_C[-1]  # measured 27 deg, 1.95
+    m = r.t > 5.0
+    e_nav = np.hypot(*(r.f_est - r.f_true)[m].T)
+    e_pseudo = np.hypot(*(pseudo.f_est - pseudo.f_true)[m].T)
+    assert np.percentile(e_nav, 90) < 0.03  # N; measured 0.013, on a 0.1-0.12 N line force
+    assert np.median(e_pseudo) > 2.0 * np.median(e_nav)  # measured 0.025 vs 0.008 N
 
 
 def test_latency_is_compensated():

@@ -1,7 +1,7 @@
 """A short open-loop flight with a known thrust profile, to check the estimator against the plant's truth.
 
 The plant (beads or a straight variant) is flown with `known_profile` (deployer braking, sinusoidal body
-thrust, an attitude PD on the estimated attitude); each period the navigation sensor samples the truth, the
+thrust, an attitude PD on the estimated attitude) or `bowing_profile` (sideways thrust, a bowed taut line); each period the navigation sensor samples the truth, the
 estimator steps, and the truth is recorded beside the estimate. Used by tests/test_estimator.py,
 bench/bench_estimator.py and docs/estimation.md. No ROS.
 """
@@ -29,6 +29,13 @@ def known_profile(t: float, phi: float, phi_dot: float) -> np.ndarray:
                      0.1 * math.sin(2 * math.pi * t / 20.0),
                      0.05 * math.cos(2 * math.pi * t / 15.0),
                      float(np.clip(-2.0 * phi - 3.0 * phi_dot, -0.2, 0.2))])
+
+
+def bowing_profile(t: float, phi: float, phi_dot: float) -> np.ndarray:
+    """u: the reel brakes gently (0.03 m/s^2) while the robot thrusts 0.1 N sideways (+z_B) and 0.02 N out:
+    the line stays taut (0.1 N at C) but bows, its direction at C turning 25-30 deg off the chord P-C by
+    1 km, and the reel tension grows to twice the tension at C (the line's Coriolis load). Attitude PD."""
+    return np.array([-0.03, 0.02, 0.1, float(np.clip(-2.0 * phi - 3.0 * phi_dot, -0.2, 0.2))])
 
 
 @dataclasses.dataclass
