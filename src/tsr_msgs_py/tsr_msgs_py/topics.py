@@ -60,6 +60,13 @@ TRUTH_STATE = "/tsr/truth/state"  # sensor_msgs/JointState, layout as STATE: the
 DEPLOYER_STATE = "/tsr/deployer/state"  # sensor_msgs/JointState, joint "l0": paid-out length, rate, tension at P
 TOPIC_TYPES[TRUTH_STATE] = ("sensor_msgs/msg/JointState", STATE_QOS)
 TOPIC_TYPES[DEPLOYER_STATE] = ("sensor_msgs/msg/JointState", STATE_QOS)
+# Navigation and estimation (tsr_plant.navigation, tsr_controller.estimator; views in nav_views).
+NAV_ODOMETRY = "/tsr/nav/odometry"  # nav_msgs/Odometry: the relative-navigation reading of C, stamped at its sample
+ESTIMATE_ODOMETRY = "/tsr/estimator/odometry"  # nav_msgs/Odometry: the estimated C, stamped on the control grid
+LINE_FORCE_ESTIMATE = "/tsr/estimator/line_force"  # geometry_msgs/WrenchStamped: estimated line force at C
+TOPIC_TYPES[NAV_ODOMETRY] = ("nav_msgs/msg/Odometry", STATE_QOS)
+TOPIC_TYPES[ESTIMATE_ODOMETRY] = ("nav_msgs/msg/Odometry", STATE_QOS)
+TOPIC_TYPES[LINE_FORCE_ESTIMATE] = ("geometry_msgs/msg/WrenchStamped", STATE_QOS)
 # Topics stamped on the control grid t_k = k * period (one message per step): the recorder counts gaps,
 # duplicates and backward steps in their stamps (recorder_stats.grid_gaps).
 GRID_TOPICS = (STATE, COMMAND, APPLIED_COMMAND, CLOCK, TRUTH_STATE, DEPLOYER_STATE)
