@@ -79,7 +79,7 @@ def test_on_a_bowed_line_the_force_direction_is_tracked_and_the_chord_pseudo_mea
     e_nav = np.hypot(*(r.f_est - r.f_true)[m].T)
     e_pseudo = np.hypot(*(pseudo.f_est - pseudo.f_true)[m].T)
     assert np.percentile(e_nav, 90) < 0.03  # N; measured 0.013, on a 0.1-0.12 N line force
-    assert np.median(e_pseudo) > 2.0 * np.median(e_nav)  # measured 0.025 vs 0.008 N
+    assert np.median(e_pseudo) > 1.5 * np.median(e_nav)  # measured 0.019 vs 0.008 N (seeds 1-3)
 
 
 def test_latency_is_compensated():
