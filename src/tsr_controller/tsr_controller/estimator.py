@@ -10,8 +10,8 @@ process noise).  Why B and not C: the translational equation of a rigid body is 
 mass whatever point the forces act at, so neither the attitude loop (phi_ddot) nor the C-B lever enters
 the dynamics.  They enter only the conversion C <-> B, done with the measured attitude:
     r_B = r_C + d b(phi),   v_B = v_C + d phi_dot b'(phi),   b = (cos phi, -sin phi), b' = db/dphi.
-(Modelling C itself as the point mass would omit m d (phi_ddot b' - phi_dot^2 b): up to 0.04 N at the
-attitude thruster's full torque, as large as the line force.)
+(Modelling C itself as the point mass would omit m d (phi_ddot b' - phi_dot^2 b): 0.09-0.24 N at the
+attitude thruster's full torque, more than the line force; docs/estimation.md.)
 
 Latency: each reading is stamped with its sample time; the filter runs at the newest navigation sample's
 time and the output is predicted to the current time through the thrust commands issued since (kept
