@@ -125,7 +125,7 @@ class LineForceEstimator:
 
     def __init__(self, config: EstimatorConfig | None = None):
         self.config = cfg = config or EstimatorConfig()
-        self._phi_t, self._gamma, self._q = discrete_model(cfg)
+        self._transition, self._gamma, self._q = discrete_model(cfg)
         self._h_nav = np.hstack([np.eye(4), np.zeros((4, 2))])
         self._h_force = np.hstack([np.zeros((2, 4)), np.eye(2)])
         self._eye = np.eye(N_STATE)
@@ -138,7 +138,7 @@ class LineForceEstimator:
         self._torque_thrust: dict[int, float] = {}  # F_M applied over [k, k+1) [N]
         self._deployer: collections.OrderedDict[int, DeployerReading] = collections.OrderedDict()
         self._phi_est = (0.0, 0.0)  # (phi, phi_dot) estimated at the last step
-        self.nav_updates = 0
+        self.nav_updates = 0  # navigation readings used (a repeated sample is used once)
 
     # --- time grid -----------------------------------------------------------------------------
     def _index(self, t: float, what: str) -> int:
@@ -151,8 +151,8 @@ class LineForceEstimator:
     # --- the filter ----------------------------------------------------------------------------
     def _predict(self, s, p, k):
         f = self._thrust.get(k)
-        s = self._phi_t @ s + (self._gamma @ f if f is not None else 0.0)
-        return s, self._phi_t @ p @ self._phi_t.T + self._q
+        s = self._transition @ s + (self._gamma @ f if f is not None else 0.0)
+        return s, self._transition @ p @ self._transition.T + self._q
 
     def _update(self, s, p, z, h, r):
         y = z - h @ s
