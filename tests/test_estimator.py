@@ -32,6 +32,18 @@ def test_perfect_navigation_gives_the_exact_state():
     assert np.max(np.abs(r.v_est - r.v_true)) < 1e-9  # m/s
 
 
+def test_filter_model_agrees_with_the_straight_tether_model():
+    """On the coupled plant the tether's force on the robot is known in closed form (model.tether_force_at_C,
+    tension and shear): the force that carries the true B between periods in the filter's CW point-mass model
+    (f_ext) is that force, and with perfect readings the estimate follows it."""
+    r = fly(variant="coupled", duration_s=40.0, estimator=EXACT)
+    assert np.max(np.hypot(*r.f_true.T)) > 0.25
+    gap = np.hypot(*(r.f_ext - r.f_true)[:-1].T)
+    assert np.max(gap) < 2e-4  # N; measured 4.6e-5 (the force varies within a period)
+    e = np.hypot(*(r.f_est - r.f_true)[r.t > 5.0].T)
+    assert np.median(e) < 0.005  # N; measured 0.0023 (one period of lag on a ramping force)
+
+
 def test_position_and_velocity_errors_shrink_below_the_sensor_noise(noisy_flight):
     r = noisy_flight
     m = r.t > 5.0

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from tsr_plant.beads import TetherConfig
-from tsr_plant.model import body_to_orbital, point_B, point_C, robot_velocity, velocity_C
+from tsr_plant.model import body_to_orbital, point_B, point_C, robot_velocity, tether_force_at_C, velocity_C
 from tsr_plant.navigation import NavSensor, NavSensorConfig, line_force_at_C
 from tsr_plant.plant_core import Plant, PlantConfig
 
@@ -41,8 +41,8 @@ def bowing_profile(t: float, phi: float, phi_dot: float) -> np.ndarray:
 @dataclasses.dataclass
 class FlightRecord:
     """Per control period (K rows): t [s]; estimate, truth and measurement of r_C, v_C (K, 2) [m, m/s];
-    estimated line force and its 1-sigma (K, 2) [N]; truth line force at C (tension of the last segment
-    along it), and the force the estimator's point mass m_B should see on the beads plant, whose robot
+    estimated line force and its 1-sigma (K, 2) [N]; truth line force at C (beads: tension of the last
+    segment along it; straight plants: model.tether_force_at_C, tension and shear, under the period's input), and the force the estimator's point mass m_B should see on the beads plant, whose robot
     also carries the lumped m_C of half a segment at C: f_eff = (m_B f_line - m_C F_thrust) / (m_B + m_C)
     (K, 2) [N]; f_ext: the constant force over [t_k, t_k+1) that, with the applied thrust, carries the
     true B of period k to that of k+1 in the estimator's own point-mass model (least squares; what its
@@ -96,8 +96,13 @@ def fly(variant: str = "beads", n_beads: int = 10, duration_s: float = 40.0,
         else:
             rep = plant.tether_state()
             r_true, v_true = point_C(plant.x), velocity_C(plant.x)
-            t_c, t_p = rep["tension_C_N"], rep["tension_P_N"]
-            f_true = f_eff = -t_c * r_true / float(np.hypot(*r_true))  # the straight line's tension (shear 0)
+            t_p = rep["tension_P_N"]
+            # the straight tether's force on the robot under this period's input: tension along -e, and the
+            # shear along e_theta that a straight (rigid) line carries
+            t_c, shear = tether_force_at_C(plant.x, applied, variant, **dataclasses.asdict(cfg.params))
+            th = plant.x[2]
+            f_true = f_eff = (-t_c * np.array([math.cos(th), -math.sin(th)])
+                              + shear * np.array([-math.sin(th), -math.cos(th)]))
             rv_b.append(np.concatenate([point_B(plant.x, cfg.params.d), robot_velocity(plant.x, cfg.params.d)]))
             phi_mid = plant.x[4] + 0.5 * est_cfg.period_s * plant.x[5]
         thrust.append(body_to_orbital(applied[1:3], phi_mid))
