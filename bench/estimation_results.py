@@ -15,12 +15,14 @@ tsr_plant.navigation; seeds 1-3 (the spread is printed). Errors are taken over t
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 
 from tsr_controller.estimator import EstimatorConfig
 from tsr_controller.estimator_check import bowing_profile, fly, known_profile
+from tsr_plant.actuators import ActuatorConfig
 from tsr_plant.navigation import TYPICAL_DEPLOYER_NOISE_STD, TYPICAL_NAV_NOISE_STD, NavSensorConfig
 
 SEEDS = (1, 2, 3)
@@ -43,14 +45,17 @@ def metrics(r):
             "sigma_f_median": float(np.median(r.f_sigma[m, 0]))}
 
 
-def case(label, n_beads, duration, profile, latency=0, **est):
+def case(label, n_beads, duration, profile, latency=0, actuators=None, **est):
     rows = []
     for seed in SEEDS:
         sensor = NavSensorConfig(nav_noise_std=TYPICAL_NAV_NOISE_STD, deployer_noise_std=TYPICAL_DEPLOYER_NOISE_STD,
                                  nav_latency_periods=latency, seed=seed)
         rows.append(metrics(fly(n_beads=n_beads, duration_s=duration, sensor=sensor, profile=profile,
-                                estimator=EstimatorConfig(**est))))
+                                estimator=EstimatorConfig(**est), actuators=actuators)))
     out = {"case": label, "n_beads": n_beads, "nav_latency_periods": latency, **est}
+    if actuators is not None:
+        out["actuators"] = {k: v for k, v in dataclasses.asdict(actuators).items()
+                            if v != getattr(ActuatorConfig(), k)}
     for key in rows[0]:
         vals = np.array([r[key] for r in rows])
         out[key] = np.round(vals.mean(axis=0), 4).tolist()
@@ -68,6 +73,9 @@ def main():
             case("known", 20, 40.0, known_profile, force_psd=psd, tension_pseudo_std_N=pseudo)
     for pseudo in (0.0, 0.02, 0.05):
         case("bowing", 20, 120.0, bowing_profile, tension_pseudo_std_N=pseudo)
+    for acts in (ActuatorConfig(thrust_scale=(0.9, 0.9, 0.9)), ActuatorConfig(misalignment_rad=(0.05, 0.05)),
+                 ActuatorConfig(command_drop_probability=0.1, seed=2)):
+        case("known", 20, 40.0, known_profile, actuators=acts)
 
 
 if __name__ == "__main__":

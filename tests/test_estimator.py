@@ -94,6 +94,20 @@ def test_on_a_bowed_line_the_force_direction_is_tracked_and_the_chord_pseudo_mea
     assert np.median(e_pseudo) > 1.5 * np.median(e_nav)  # measured 0.019 vs 0.008 N (seeds 1-3)
 
 
+def test_actuator_errors_go_into_the_force_not_into_the_state(noisy_flight):
+    from tsr_plant.actuators import ActuatorConfig
+
+    r = fly(n_beads=10, duration_s=40.0, sensor=NavSensorConfig(**NOISY, seed=1),
+            actuators=ActuatorConfig(thrust_scale=(0.9, 0.9, 0.9), misalignment_rad=(0.05, 0.05),
+                                     command_drop_probability=0.1, seed=2))
+    m = r.t > 5.0
+    for est, ref in ((r.r_est - r.r_true, noisy_flight.r_est - noisy_flight.r_true),
+                     (r.v_est - r.v_true, noisy_flight.v_est - noisy_flight.v_true)):
+        assert np.all(np.abs(_rms(est[m]) / _rms(ref[m]) - 1.0) < 0.1)
+    e = np.hypot(*(r.f_est - r.f_true)[m].T)
+    assert np.median(e) < 0.03  # N: the thrust error (10 % of <= 0.11 N) is part of the "line force"
+
+
 def test_latency_is_compensated():
     r = fly(n_beads=10, duration_s=40.0, sensor=NavSensorConfig(**NOISY, nav_latency_periods=2, seed=1))
     m = r.t > 5.0

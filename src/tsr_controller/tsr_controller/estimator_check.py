@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from tsr_plant.actuators import ActuatorConfig, Actuators
 from tsr_plant.beads import TetherConfig
 from tsr_plant.model import body_to_orbital, point_B, point_C, robot_velocity, tether_force_at_C, velocity_C
 from tsr_plant.navigation import NavSensor, NavSensorConfig, line_force_at_C
@@ -68,12 +69,16 @@ class FlightRecord:
 
 def fly(variant: str = "beads", n_beads: int = 10, duration_s: float = 40.0,
         sensor: NavSensorConfig | None = None, estimator: EstimatorConfig | None = None,
-        profile=known_profile) -> FlightRecord:
-    """Fly `profile` for duration_s on the plant; see FlightRecord."""
+        profile=known_profile, actuators: ActuatorConfig | None = None) -> FlightRecord:
+    """Fly `profile` for duration_s on the plant; see FlightRecord. With `actuators` the plant flies what the
+    actuator model delivers (drops, scale, misalignment: tsr_plant.actuators) while the estimator is given the
+    command, clipped to the plant limits, as a controller knows it."""
     est_cfg = estimator or EstimatorConfig()
     cfg = PlantConfig(variant=variant, end_time_s=duration_s, control_period_s=est_cfg.period_s,
                       tether=TetherConfig(n_beads=n_beads))
     plant, nav_sensor, est = Plant(cfg), NavSensor(sensor), LineForceEstimator(est_cfg)
+    acts = Actuators(actuators)
+    held = np.zeros(4)
     m_b = cfg.params.m_B
     u = np.zeros(4)
     rows: dict[str, list] = {f.name: [] for f in dataclasses.fields(FlightRecord)}
@@ -84,7 +89,11 @@ def fly(variant: str = "beads", n_beads: int = 10, duration_s: float = 40.0,
         out = est.step(plant.t, nav, dep, u[1:4])
         rows["step_s"].append(time.perf_counter() - t0)
         u_next = profile(plant.t, out.phi, out.phi_dot)
-        applied, _ = plant.saturate(u_next)
+        commanded, _ = plant.saturate(u_next)
+        if acts.accept():
+            held = u_next
+        u_dyn = np.asarray(acts.apply(plant.t, held), dtype=float)
+        applied, _ = plant.saturate(u_dyn)  # what the dynamics see
         b = plant.beads
         if b is not None:
             r_true, v_true, f_true = b.r_c.copy(), b.v_c.copy(), line_force_at_C(b)
@@ -111,8 +120,8 @@ def fly(variant: str = "beads", n_beads: int = 10, duration_s: float = 40.0,
                             ("f_sigma", np.sqrt(np.diag(out.force_C_cov))), ("f_true", f_true),
                             ("f_eff", f_eff), ("tension_C", t_c), ("tension_P", t_p)):
             rows[name].append(value)
-        plant.advance(u_next)
-        u = applied
+        plant.advance(u_dyn)
+        u = commanded
     rows["f_ext"] = _held_force(np.array(rv_b), np.array(thrust), est_cfg)
     return FlightRecord(**{k: np.array(v) for k, v in rows.items()})
 
