@@ -21,7 +21,7 @@ def _same(a: NavReading, b: NavReading) -> bool:
 def test_ideal_sensor_is_the_truth_bit_for_bit(variant):
     plant = Plant(PlantConfig(variant=variant, tether=TetherConfig(n_beads=10), end_time_s=0.0))
     sensor = NavSensor()
-    for _ in range(60):
+    for _ in range(300):  # 30 s: 300 m paid out, the beads plant splits its first bead (2 L_nom = 257 m)
         nav_true, dep_true = truth_from_plant(plant)
         nav, dep = sensor.measure_plant(plant)
         assert _same(nav, nav_true) and dep == dep_true
@@ -35,6 +35,8 @@ def test_ideal_sensor_is_the_truth_bit_for_bit(variant):
             assert (dep.l0, dep.l0_dot) == (plant.x[0], plant.x[1])
             assert dep.tension_P == plant.tether_state()["tension_P_N"]
         plant.advance(U)
+    if variant == "beads":
+        assert plant.beads.k >= 1
 
 
 def test_velocity_C_is_the_derivative_of_point_C():
