@@ -175,7 +175,7 @@ def test_core_loop_gives_the_ros_sil_state_stream_bit_for_bit(ros_run, saved_pla
     assert out["final_error_C_m"] == summary["final_error_C_m"] and out["fuel"] == summary["fuel"]
     assert out["saturation_percent"] == summary["saturation_percent"]
     assert out["max_error_theta"] == summary["max_error_theta"]
-    assert out["min_tension_N"] == summary["min_tether_tension_N"]
+    assert out["min_tether_tension_N"] == summary["min_tether_tension_N"]
     assert out["slack_percent"] == summary["slack_percent"]
 
 

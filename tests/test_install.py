@@ -148,7 +148,7 @@ def test_package_xml_declares_every_ros_package_it_imports(package):
 @pytest.mark.parametrize("package, module, table, yaml_name", [
     ("tsr_plant", "tsr_plant.plant_node", "PARAMS", "plant.yaml"),
     ("tsr_controller", "tsr_controller.controller_node", "PARAMS", "controller.yaml"),
-    ("tsr_planner", "tsr_planner.planner_node", "PARAMETERS", "planner.yaml"),
+    ("tsr_planner", "tsr_planner.planner_node", "PARAMS", "planner.yaml"),
 ])
 def test_installed_yaml_files_match_the_declared_parameters(package, module, table, yaml_name):
     import importlib

@@ -18,3 +18,14 @@ def test_my_loop(ros_context):            # fixture in tests/conftest.py: a priv
     while not plant.done:
         ex.spin_once(timeout_sec=0.1)
     assert plant.timeouts == 0
+
+
+def test_readme_run_spec_example(reference_plan):
+    """The README's RunSpec example (on the saved plan of the reference bag, so that nothing plans twice)."""
+    import tsr_sil
+    from tsr_sil import RunnerOptions, RunSpec
+
+    spec = RunSpec(deviation=True, plant_params={"mu": 0.0054}, plan_file=str(reference_plan))
+    core = tsr_sil.fly(spec)
+    ros = tsr_sil.run(spec, RunnerOptions(quiet=True))
+    assert core["final_state"] == ros["final_state"] and core["fuel"] == ros["fuel"]

@@ -169,10 +169,9 @@ def test_without_a_schedule_nothing_is_ever_awaited():
 # ------------------------------------------------------------------------------------------------- the tail
 @pytest.fixture(scope="module")
 def base_plan():
-    from tsr_planner import planner_node
+    from tsr_planner import planner_params
     from tsr_planner.ocp import Planner
-    values = {name: default for name, default, _ in planner_node.PARAMETERS}
-    cfg = planner_node.config_from_values(values)
+    cfg = planner_params.config_from_values(planner_params.defaults())
     return cfg, Planner(cfg).plan()
 
 
@@ -270,7 +269,7 @@ def test_a_failed_replan_keeps_the_current_trajectory_is_reported_and_the_loop_f
     assert rp["stopped_at_s"] == 210.0
     assert rp["controller_replan_failures"] == 1 and rp["late_replans"] == 0
     assert rp["failure_reasons"] == ["t=60.5 s: injected failure (replan_fail_index)"]
-    assert s["steps"] == 2300 and s["lockstep_timeouts"] == 0 and "diverged" not in s
+    assert s["steps"] == 2300 and s["lockstep_timeouts"] == 0 and not s["diverged"]
     assert s["final_error_C_m"] < 1e-3
     assert s["fuel"]["total"] == pytest.approx(pd_only["fuel"]["total"], rel=1e-3)
 
@@ -312,13 +311,13 @@ def test_late_replans_keep_the_current_trajectory_and_the_run_matches_pd_only(pd
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--replan-period", "-1"], "--replan-period -1 is outside"),
+    (["--replan-period", "-1"], "--replan-period: replan_period_s=-1.0: out of range"),
     (["--replan-period", "0.05"], "below the control period"),
-    (["--replan-period", "10", "--replan-latency", "10"], "must be below --replan-period"),
-    (["--replan-latency", "1"], "needs --replan-period"),
-    (["--replan-period", "10", "--replan-latency", "nan"], "--replan-latency nan must be >= 0"),
-    (["--replan-period", "10", "--replan-min-horizon", "0"], "--replan-min-horizon 0 is outside"),
-    (["--replan-period", "10", "--replan-wait", "0"], "--replan-wait 0 is outside"),
+    (["--replan-period", "10", "--replan-latency", "10"], "--replan-latency: 10 must be below period_s 10"),
+    (["--replan-latency", "1"], "--replan-latency: needs replanning.period_s > 0"),
+    (["--replan-period", "10", "--replan-latency", "nan"], "--replan-latency: replan_latency_s=nan: must be finite"),
+    (["--replan-period", "10", "--replan-min-horizon", "0"], "--replan-min-horizon: replan_min_horizon_s=0.0: out of"),
+    (["--replan-period", "10", "--replan-wait", "-1"], "--replan-wait: replan_wait_s=-1.0: out of range"),
 ])
 def test_bad_replanning_options_are_refused_in_one_line_with_exit_2(argv, match, capsys):
     from tsr_sil import sil
@@ -332,4 +331,4 @@ def test_replanning_needs_the_planner(tmp_path, capsys, base_plan):
     path = tmp_path / "plan.npz"
     base_plan[1].dense(1.0).save(path)
     assert sil.main(["--plan", str(path), "--replan-period", "10"]) == 2
-    assert "not with --plan" in capsys.readouterr().err
+    assert "not with a saved plan" in capsys.readouterr().err

@@ -1,10 +1,14 @@
-"""Declare ROS parameters from one table (name, default, description, range), with descriptors.
+"""One table format for node parameters (name, default, description, range, choices), used twice:
+`check_values` (pure Python: the runner, the campaign and the core loop) and `declare_parameters` (the ROS
+nodes, with descriptors built from the same spec), so a value one refuses, all refuse.
 
 Start-up overrides (--params-file, -p, parameter_overrides): an int for a float parameter is taken as that
 float (YAML `k_pl: 1` means 1.0); any other wrong type or an out-of-range value raises ParameterRefused,
 whose message names the parameter and the reason. See docs/nodes.md."""
 from __future__ import annotations
 
+import array
+import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -20,6 +24,60 @@ class ParamSpec:
 
 class ParameterRefused(ValueError):
     """A start-up parameter value the node cannot take; the message names the parameter and the reason."""
+
+
+def _coerce(spec: ParamSpec, value):
+    """`value` as the spec's type (an int for a float parameter is that float), or ParameterRefused."""
+    default = spec.default
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        if isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        ok = isinstance(value, float)
+    elif isinstance(default, str):
+        ok = isinstance(value, str)
+    elif isinstance(default, (list, tuple)):  # the tables' arrays are double arrays
+        ok = isinstance(value, (list, tuple, array.array)) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        if ok:
+            value = [float(v) for v in value]
+    else:
+        ok = type(value) is type(default)
+    if not ok:
+        raise ParameterRefused(f"{spec.name}={value!r}: expected {_kind(default)}, got {_kind(value)}")
+    return value
+
+
+def check_value(spec: ParamSpec, value):
+    """The value a node would take for `spec` (coerced), else ParameterRefused naming it and the reason:
+    the same type and range rules as `declare_parameters` (and non-finite numbers refused)."""
+    value = _coerce(spec, value)
+    numbers = value if isinstance(value, list) else [value] if isinstance(value, float) else []
+    if any(not math.isfinite(v) for v in numbers):
+        raise ParameterRefused(f"{spec.name}={value!r}: must be finite")
+    if spec.range is not None and not isinstance(value, (bool, str, list)):
+        lo, hi = spec.range
+        if not lo <= value <= hi:
+            raise ParameterRefused(f"{spec.name}={value!r}: out of range [{lo:g}, {hi:g}]")
+    if spec.choices and value not in spec.choices:
+        raise ParameterRefused(f"{spec.name}={value!r} is not one of {list(spec.choices)}")
+    return value
+
+
+def check_values(specs: Sequence[ParamSpec], values: dict[str, Any], what: str = "parameter") -> dict[str, Any]:
+    """`values` checked against the table (coerced); unknown names and bad values raise ParameterRefused."""
+    by_name = {s.name: s for s in specs}
+    unknown = sorted(set(values) - set(by_name))
+    if unknown:
+        raise ParameterRefused(f"unknown {what}(s) {unknown}")
+    return {name: check_value(by_name[name], v) for name, v in values.items()}
+
+
+def defaults(specs: Sequence[ParamSpec]) -> dict[str, Any]:
+    return {s.name: (list(s.default) if isinstance(s.default, (list, tuple)) else s.default) for s in specs}
 
 
 _KINDS = {bool: "a bool", int: "an integer", float: "a float", str: "a string"}

@@ -18,10 +18,10 @@ import casadi as ca
 import numpy as np
 
 from tsr_plant import model as tsr_model
+from tsr_plant.scenario import CONTROL_PERIOD_S
 
 from . import models as planner_models
 
-CONTROL_PERIOD_S = 0.1  # tsr_controller.controller_node's control_period_s default
 C_MISS_TARGET_M = 1e-3
 PHI_EXCESS_TARGET_DEG = 0.01
 

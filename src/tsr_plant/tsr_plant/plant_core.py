@@ -21,7 +21,7 @@ class PlantConfig:
 
     variant: str = "coupled"
     params: model.Params = dataclasses.field(default_factory=model.Params)
-    control_period_s: float = 0.1
+    control_period_s: float = scenario.CONTROL_PERIOD_S
     substeps: int = 10
     integrator: str = "rk4"
     limits: scenario.InputLimits = scenario.PLANT_LIMITS

@@ -12,105 +12,15 @@ from rcl_interfaces.msg import SetParametersResult
 
 from tsr_msgs_py import topics
 from tsr_msgs_py.node_main import spin_node
-from tsr_msgs_py.params import ParamSpec, check_choices, declare_parameters
+from tsr_msgs_py.params import declare_parameters
 from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, ValidationError,
                                make_diagnostic_array, make_diagnostic_status, seconds_to_stamp,
                                stamp_to_nanoseconds)
 
-from . import actuators, model, scenario
-from .beads import TetherConfig
-from .integrator import INTEGRATORS
-from .plant_core import PLANT_VARIANTS, TIMING_MODES, Plant, PlantConfig
-from .physical_params import PHYSICAL_PARAMS, model_params
-from .sensors import MAX_LATENCY_PERIODS, Sensor, SensorConfig
-
-_P = model.Params()
-PARAMS = [
-    ParamSpec("model_variant", "coupled", "dynamics model the plant integrates (beads: lumped-mass string tether)",
-              choices=PLANT_VARIANTS),
-    *PHYSICAL_PARAMS,  # one table for every node (tsr_plant.physical_params, config/physical.yaml)
-    ParamSpec("control_period_s", 0.1, "control period: state published and input held this long [s]", (1e-3, 10.0)),
-    ParamSpec("substeps", 10, "integrator sub-steps per control period", (1, 10000)),
-    ParamSpec("integrator", "rk4", "rk4 (fixed step) or cvodes (adaptive, tol 1e-10)", choices=INTEGRATORS),
-    ParamSpec("timing_mode", "lockstep", "lockstep: step when the command for the current time arrives; "
-              "free: step on a wall timer", choices=TIMING_MODES),
-    ParamSpec("real_time_factor", 1.0, "free mode speed: simulated s per wall s; 0 = as fast as possible", (0.0, 1e6)),
-    ParamSpec("hold_command_periods", 10, "lockstep: periods the last valid command is held when none (or only "
-              "rejected ones) arrives; "
-              "after that the thrusters are switched off and the deploy acceleration is 0", (0, 1000000)),
-    ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command, then hold the last one [s]",
-              (1e-3, 3600.0)),
-    ParamSpec("end_time_s", 300.0, "simulated end time; 0 = run until stopped [s]", (0.0, 1e7)),
-    ParamSpec("autostart", True, "start stepping at once; if false, wait for the start service"),
-    ParamSpec("initial_length_m", scenario.INITIAL_LENGTH_M, "initial deployed length l [m]", (1e-3, 1e6)),
-    ParamSpec("initial_deploy_rate_mps", scenario.INITIAL_DEPLOY_RATE_MPS, "initial deploy rate l_dot [m/s]",
-              (-100.0, 100.0)),
-    ParamSpec("initial_theta_rad", 0.0, "initial tether angle theta [rad]", (-math.pi, math.pi)),
-    ParamSpec("initial_phi_rad", 0.0, "initial attitude phi [rad]", (-math.pi, math.pi)),
-    ParamSpec("apply_deviation", False, "add the chapter's initial deviations to l and theta"),
-    ParamSpec("deviation_length_m", scenario.DEVIATION_LENGTH_M, "initial length deviation [m]", (-1e3, 1e3)),
-    ParamSpec("deviation_angle_deg", math.degrees(scenario.DEVIATION_ANGLE_RAD), "initial theta deviation [deg]",
-              (-90.0, 90.0)),
-    ParamSpec("deploy_accel_min", scenario.PLANT_LIMITS.deploy_accel_min, "deploy acceleration lower limit [m/s^2]",
-              (-100.0, 100.0)),
-    ParamSpec("deploy_accel_max", scenario.PLANT_LIMITS.deploy_accel_max, "deploy acceleration upper limit [m/s^2]",
-              (-100.0, 100.0)),
-    ParamSpec("thrust_max", scenario.PLANT_LIMITS.thrust_max, "thrust limit |F_Bx|, |F_Bz|, |F_M| [N]", (1e-6, 1e3)),
-    ParamSpec("publish_visualization", True, "publish robot pose and tether marker for Foxglove / RViz"),
-    ParamSpec("visualization_period_s", 0.0, "simulated time between pose/marker messages; 0 = every control period "
-              "[s]", (0.0, 1e6)),
-    ParamSpec("diagnostics_period_s", 1.0, "simulated time between periodic diagnostics [s]", (1e-3, 1e6)),
-]
-_T = TetherConfig()
-# lumped-mass tether (model_variant: beads); docs/truth_plant.md
-PARAMS += [
-    ParamSpec("n_beads", _T.n_beads, "beads: number of beads on the reference length", (1, 200)),
-    ParamSpec("tether_reference_length_m", _T.reference_length_m,
-              "beads: length carrying n_beads beads; nominal segment = reference / (n_beads + 1) [m]", (1e-3, 1e7)),
-    ParamSpec("tether_substeps", _T.substeps, "beads: integration steps per control period", (1, 10000)),
-]
-# sensors between plant and controller (any variant): /tsr/state is a measurement, /tsr/truth/state the truth
-PARAMS += [
-    ParamSpec("sensor_noise_std", [0.0] * 6, "1-sigma white noise on [l, l_dot, theta, theta_dot, phi, phi_dot] "
-              "(m, m/s, rad, rad/s, rad, rad/s), >= 0"),
-    ParamSpec("sensor_bias", [0.0] * 6, "constant bias on [l, l_dot, theta, theta_dot, phi, phi_dot]"),
-    ParamSpec("sensor_latency_periods", 0, "measurement latency in whole control periods",
-              (0, MAX_LATENCY_PERIODS)),
-    ParamSpec("sensor_seed", 0, "seed of the sensor noise (PCG64): same seed, same noise", (0, 2**31 - 1)),
-]
-# actuator errors, faults and command drops (tsr_plant.actuators; docs/campaign.md); all nominal by default
-PARAMS += [*actuators.PARAMS, *actuators.INITIAL_RATE_PARAMS]
-
-
-def tether_config_from_values(v: dict) -> TetherConfig:
-    return TetherConfig(EA_N=v["tether_EA_N"], alpha_s=v["tether_damping_s"], n_beads=v["n_beads"],
-                        reference_length_m=v["tether_reference_length_m"], substeps=v["tether_substeps"])
-
-
-def sensor_config_from_values(v: dict) -> SensorConfig:
-    """Validated sensor model from parameter values; raises ModelError with the reason."""
-    return SensorConfig(noise_std=tuple(v["sensor_noise_std"]), bias=tuple(v["sensor_bias"]),
-                        latency_periods=v["sensor_latency_periods"], seed=v["sensor_seed"])
-
-
-def config_from_values(v: dict) -> PlantConfig:
-    """Build (and so validate) a PlantConfig from parameter values; raises ModelError with the reason."""
-    reason = check_choices(PARAMS, v)
-    if reason:
-        raise model.ModelError(reason)
-    params = model_params(v)
-    x0 = np.array([v["initial_length_m"], v["initial_deploy_rate_mps"], v["initial_theta_rad"],
-                   v.get("initial_theta_rate_radps", 0.0), v["initial_phi_rad"], v.get("initial_phi_rate_radps", 0.0)])
-    if v["apply_deviation"]:
-        x0[0] += v["deviation_length_m"]
-        x0[2] += math.radians(v["deviation_angle_deg"])
-    limits = scenario.InputLimits(v["deploy_accel_min"], v["deploy_accel_max"], v["thrust_max"])
-    sensor_config_from_values(v)  # validate the sensor parameters with the rest
-    return PlantConfig(variant=v["model_variant"], params=params, control_period_s=v["control_period_s"],
-                       substeps=int(v["substeps"]), integrator=v["integrator"], limits=limits,
-                       initial_state=tuple(x0), end_time_s=v["end_time_s"], timing_mode=v["timing_mode"],
-                       real_time_factor=v["real_time_factor"], lockstep_timeout_s=v["lockstep_timeout_s"],
-                       tether=tether_config_from_values(v))
+from . import actuators, model
+from .plant_core import Plant
+from .plant_params import PARAMS, config_from_values, sensor_config_from_values  # noqa: F401  (the table, ROS-free)
+from .sensors import Sensor
 
 
 def _preload_type_support() -> None:
@@ -379,7 +289,8 @@ class PlantNode(Node):
 
     def _publish_status(self, level: int, message: str) -> None:
         values = {"sim_time_s": self.plant.t, "state": self.plant.x.tolist(), "done": self.done,
-                  "slack_steps": self.plant.slack_steps, "steps": self.plant.k}
+                  "slack_steps": self.plant.slack_steps, "steps": self.plant.k,
+                  "min_tether_tension_N": float(self.plant.min_tension), "dropped_commands": self.actuators.dropped}
         if self.plant.beads is not None:
             values.update(self._tether_values())
             values.update({f"run_{k}": v for k, v in self.plant.tether_stats.items()})

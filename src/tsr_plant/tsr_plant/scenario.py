@@ -45,6 +45,14 @@ INITIAL_DEPLOY_RATE_MPS = 10.0
 CAPTURE_POINT_XZ_M = (1000.0, -1000.0)  # point C at capture, orbital frame (x along-track, z to Earth)
 DEVIATION_LENGTH_M = 0.1  # chapter's initial deviations for the closed-loop test
 DEVIATION_ANGLE_RAD = math.radians(5.0)
+DEVIATION_ANGLE_RANGE_DEG = (-45.0, 45.0)  # accepted initial theta deviations (tsr-sil, campaigns, plant node)
+
+# The control period: the plant's state / command grid and the controller's hold. The one place it is set;
+# rates in Hz (tsr-sil --rate, campaign rate_hz) are derived from it.
+CONTROL_PERIOD_S = 0.1
+CONTROL_PERIOD_RANGE_S = (1e-3, 10.0)
+CONTROL_RATE_HZ = 1.0 / CONTROL_PERIOD_S
+CONTROL_RATE_RANGE_HZ = (1.0 / CONTROL_PERIOD_RANGE_S[1], 1.0 / CONTROL_PERIOD_RANGE_S[0])
 
 
 def initial_state(deviation: bool = False) -> np.ndarray:

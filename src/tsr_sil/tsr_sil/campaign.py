@@ -413,20 +413,17 @@ def sample_run(c: Campaign, run_id: int) -> tuple[int, dict]:
     return seed, values
 
 
-def loop_config(c: Campaign, values: dict, seed: int):
-    """The core-loop configuration of a run: nominal settings, campaign overrides, then the dispersed values."""
-    from . import core_loop, sil
+def run_spec(c: Campaign, values: dict, seed: int):
+    """The RunSpec of a run: nominal settings, campaign overrides, then the dispersed values; the seeds of the
+    sensor noise and the command drops from the run seed. CampaignError if the spec refuses the values."""
+    from .spec import RunSpec, SpecError
+    from tsr_plant import plant_params
 
-    args = argparse.Namespace(plant_model=c.plant_model, rate=c.rate_hz, deviation=c.deviation,
-                              deviation_length=0.1, deviation_angle=5.0)
-    plant = sil.plant_values(args, 1e6)
-    for k in ("end_time_s", "autostart", "lockstep_timeout_s"):
-        plant.pop(k, None)
-    plant.update(c.plant_params)
+    plant = dict(c.plant_params)
     plant["sensor_seed"] = int(seed % (2**31 - 1))
     plant["actuator_seed"] = int((seed >> 31) % (2**31 - 1))
     arrays: dict[str, list] = {}
-    defaults = core_loop.plant_defaults()
+    defaults = plant_params.defaults()
     for name, v in values.items():
         q = QUANTITIES[name]
         if q.param is None:
@@ -442,15 +439,26 @@ def loop_config(c: Campaign, values: dict, seed: int):
     thr, mode = plant.get("fault_thruster", "none"), plant.get("fault_mode", "none")
     if thr == "none" or mode == "none":  # one of them off: no fault
         plant["fault_thruster"], plant["fault_mode"] = "none", "none"
-    ctrl = sil.controller_overrides(c.controller, c.schedule, c.rate_hz)
-    ctrl.pop("use_sim_time", None)
-    ctrl.update(c.controller_params)
-    return core_loop.LoopConfig(plant=plant, controller=ctrl, end_time_s=c.end_time_s)
+    fields = RunSpec.fields_of_plant_values(plant)
+    if c.end_time_s is not None:
+        fields["end_time_s"] = c.end_time_s
+    try:
+        return RunSpec(deviation=c.deviation, plant_model=c.plant_model, rate_hz=c.rate_hz, plan_model=c.plan_model,
+                       tf_s=c.tf_s, min_tension_N=c.min_tension_N, controller=c.controller, schedule=c.schedule,
+                       controller_params=dict(c.controller_params), **fields)
+    except SpecError as exc:
+        raise CampaignError(f"invalid plant or controller settings: {exc}") from None
+
+
+def loop_config(c: Campaign, values: dict, seed: int):
+    """The core-loop configuration of a run (its RunSpec's)."""
+    return run_spec(c, values, seed).loop_config()
 
 
 def plan_spec(c: Campaign):
-    from . import core_loop
-    return core_loop.PlanSpec(model=c.plan_model, tf_s=c.tf_s, min_tension_N=c.min_tension_N)
+    """What the planner is told: the nominal run's RunSpec's plan (no dispersion reaches the planner)."""
+    from .spec import RunSpec
+    return RunSpec(plan_model=c.plan_model, tf_s=c.tf_s, min_tension_N=c.min_tension_N).plan_spec()
 
 
 METRIC_COLUMNS = ("final_error_C_m", "final_error_B_m", "final_error_C_plan_m", "fuel_F_Bx", "fuel_F_Bz", "fuel_F_M",
@@ -487,11 +495,8 @@ def run_one(payload: dict, run_id: int, trajectory) -> dict:
                        sat_l_ddot0=sat["l_ddot0"], sat_F_Bx=sat["F_Bx"], sat_F_Bz=sat["F_Bz"], sat_F_M=sat["F_M"],
                        max_error_l=s["max_error_l"], max_error_theta=s["max_error_theta"],
                        max_error_phi=s["max_error_phi"], max_position_error_C_m=s["max_position_error_C_m"],
-                       min_tension_N=s["min_tension_N"], slack_percent=s["slack_percent"],
+                       min_tension_N=_float(s["min_tether_tension_N"]), slack_percent=_float(s["slack_percent"]),
                        dropped_commands=int(s["dropped_commands"]), sim_time_s=float(res.t[s["steps"]]))
-            ts = s.get("tether_state") or {}
-            if "tension_C_N" in ts and not math.isfinite(row["min_tension_N"]):
-                row["min_tension_N"] = float(ts["tension_C_N"])
             x_end = res.x[s["steps"]]
             row["final_error_C_plan_m"] = _plan_error(trajectory, float(res.t[s["steps"]]), x_end)
             if s["status"] == "ok" and not all(math.isfinite(row[k]) for k in ("final_error_C_m", "fuel_total")):
@@ -502,6 +507,11 @@ def run_one(payload: dict, run_id: int, trajectory) -> dict:
     row["cpu_s"] = time.process_time() - c0
     row["worker"] = f"{os.uname().nodename}:{os.getpid()}"
     return row
+
+
+def _float(v) -> float:
+    """A summary value as a results float (None: not available -> nan)."""
+    return math.nan if v is None else float(v)
 
 
 def _plan_error(trajectory, t: float, x) -> float:

@@ -1,12 +1,12 @@
 """The fast core loop: plant, sensor, actuators, controller and planner cores stepped in lockstep by plain
 Python, no ROS. The same objects the nodes wrap, configured from the same parameter tables:
 
-  plant       tsr_plant.plant_node.config_from_values(plant-node parameter values) -> Plant
+  plant       tsr_plant.plant_params.config_from_values(plant-node parameter values) -> Plant
   sensor      tsr_plant.sensors.Sensor from sensor_noise_std, sensor_bias, sensor_latency_periods, sensor_seed
   actuators   tsr_plant.actuators (command drop, scale, misalignment, faults)
-  controller  tsr_controller.controller_node.controller_from_values(...) -> tracking.Tracker (the node's own
+  controller  tsr_controller.controller_params.controller_from_values(...) -> tracking.Tracker (the node's own
               per-state decision)
-  planner     tsr_planner.planner_node.config_from_values(...) -> Planner.plan(nominal x0) -> the trajectory the
+  planner     tsr_planner.planner_params.config_from_values(...) -> Planner.plan(nominal x0) -> the trajectory the
               node publishes, passed through its wire form (Trajectory.from_msg(to_msg())) so times carry the
               same nanosecond rounding as in the ROS graph.
 
@@ -32,12 +32,10 @@ import numpy as np
 
 from tsr_plant import actuators as act_mod
 from tsr_plant import model
-from tsr_plant.sensors import Sensor, SensorConfig
+from tsr_plant.sensors import Sensor
 
 from tsr_controller.tracking import FastReference, Tracker
 
-SENSOR_PARAM_DEFAULTS = {"sensor_noise_std": [0.0] * 6, "sensor_bias": [0.0] * 6, "sensor_latency_periods": 0,
-                         "sensor_seed": 0}
 
 
 # --------------------------------------------------------------------------------------------- configuration
@@ -49,9 +47,12 @@ class PlanSpec:
     tf_s: float | None = None  # None: the planner's default (fixed 230 s)
     min_tension_N: float | None = None
     trajectory_dt_s: float = 1.0  # the planner node's resampling of the published trajectory
+    cost: str = "energy"
+    params: tuple = ()  # further planner-node values, sorted (name, value) pairs (RunSpec.plan_spec)
 
     def node_values(self) -> dict:
-        values = {"model": self.model}
+        values = {"model": self.model, "cost": self.cost}
+        values.update({k: (list(v) if isinstance(v, tuple) else v) for k, v in self.params})
         if self.min_tension_N is not None:
             values["min_tether_tension_N"] = float(self.min_tension_N)
         if self.tf_s is not None:
@@ -91,16 +92,16 @@ class LoopConfig:
     plant: dict = dataclasses.field(default_factory=dict)
     controller: dict = dataclasses.field(default_factory=dict)
     end_time_s: float | None = None  # None: the trajectory's t_f (as tsr-sil)
+    approach: str = "chapter"  # the per-state controller (tsr_sil.approaches)
+    spec: object = None  # the RunSpec this configuration was made from (RunSpec.loop_config), if any
+
+    def controller_values(self) -> dict:
+        return dict(self.controller)
 
 
 def plant_defaults() -> dict:
-    from tsr_plant import plant_node
-    values = {p.name: p.default for p in plant_node.PARAMS}
-    for spec in act_mod.PARAMS + act_mod.INITIAL_RATE_PARAMS:
-        values.setdefault(spec.name, spec.default)
-    for k, v in SENSOR_PARAM_DEFAULTS.items():
-        values.setdefault(k, v)
-    return values
+    from tsr_plant import plant_params
+    return plant_params.defaults()
 
 
 def known_plant_parameters() -> set[str]:
@@ -108,34 +109,27 @@ def known_plant_parameters() -> set[str]:
 
 
 def controller_defaults() -> dict:
-    from tsr_controller.controller_node import PARAMS
-    return {p.name: p.default for p in PARAMS}
+    from tsr_controller import controller_params
+    return controller_params.defaults()
 
 
 def build_plant(values: dict, end_time_s: float):
     """(Plant, Sensor, Actuators) from plant-node parameter values (unknown names are an error)."""
-    from tsr_plant import plant_node
+    from tsr_plant import plant_params
     from tsr_plant.plant_core import Plant
 
     v = plant_defaults()
-    unknown = sorted(set(values) - set(v))
-    if unknown:
-        raise model.ModelError(f"unknown plant parameter(s) {unknown}")
-    v.update(values)
+    v.update(plant_params.check(values))  # unknown names and values out of the table's rules: ModelError
     v["end_time_s"] = float(end_time_s)
-    cfg = plant_node.config_from_values(v)  # the initial rates included, as the plant node does
-    sensor = Sensor(SensorConfig(noise_std=tuple(v["sensor_noise_std"]), bias=tuple(v["sensor_bias"]),
-                                 latency_periods=int(v["sensor_latency_periods"]), seed=int(v["sensor_seed"])))
+    cfg = plant_params.config_from_values(v)  # the initial rates included, as the plant node does
+    sensor = Sensor(plant_params.sensor_config_from_values(v))
     return Plant(cfg), sensor, act_mod.Actuators(act_mod.config_from_values(v))
 
 
 def build_tracker(values: dict, trajectory) -> Tracker:
-    from tsr_controller.controller_node import controller_from_values
+    from tsr_controller.controller_params import check, controller_from_values
     v = controller_defaults()
-    v.update({k: val for k, val in values.items() if k != "use_sim_time"})
-    unknown = sorted(set(v) - set(controller_defaults()))
-    if unknown:
-        raise ValueError(f"unknown controller parameter(s) {unknown}")
+    v.update(check({k: val for k, val in values.items() if k != "use_sim_time"}))  # unknown names: ValueError
     tracker = Tracker(controller_from_values(v), v["control_period_s"], v["safe_deploy_accel"])
     if trajectory is not None:
         tracker.set_trajectory(trajectory, _fast_reference(trajectory))
@@ -197,14 +191,14 @@ def plan(spec: PlanSpec = PlanSpec(), cache_dir: Path | None | bool = True):
 
 def plan_uncached(spec: PlanSpec):
     """Plan as the planner node's plan service does, from the scenario's nominal initial state."""
-    from tsr_planner import planner_node
+    from tsr_planner import planner_params
     from tsr_planner.ocp import Planner
     from tsr_plant import scenario
     from tsr_msgs_py.views import Trajectory
 
-    values = {name: default for name, default, _ in planner_node.PARAMETERS}
+    values = planner_params.defaults()
     values.update(spec.node_values())
-    cfg = planner_node.config_from_values(values)
+    cfg = planner_params.config_from_values(values)
     result = Planner(cfg).plan(scenario.initial_state(deviation=False))
     if not result.ok:
         raise RuntimeError(f"planning failed: {result.reason}")
@@ -230,6 +224,9 @@ class LoopResult:
     plant_stats: dict
     wall_s: float
     cpu_s: float = math.nan  # process CPU time of the run (less sensitive to a shared machine than wall_s)
+    plant_report: object = None  # summary.PlantReport: the plant's running statistics at the end
+    versions: dict = dataclasses.field(default_factory=dict)  # start stamp [ns] -> trajectory version flown
+    config: LoopConfig | None = None
 
 
 class Replanner:
@@ -239,15 +236,15 @@ class Replanner:
     the same base plan the streams are the same (tests/test_replanning.py)."""
 
     def __init__(self, spec: PlanSpec, replan, base=None):
-        from tsr_planner import planner_node
+        from tsr_planner import planner_params
         from tsr_planner.ocp import Planner
         from tsr_planner.receding import ReplanSchedule, trajectory_end_ns
         from tsr_plant import scenario
         from tsr_msgs_py.views import Trajectory
 
-        values = {name: default for name, default, _ in planner_node.PARAMETERS}
+        values = planner_params.defaults()
         values.update(spec.node_values())
-        self.cfg = planner_node.config_from_values(values)
+        self.cfg = planner_params.config_from_values(values)
         self.dt = float(values["trajectory_dt_s"])
         self.base = base if base is not None else Planner(self.cfg).plan(scenario.initial_state(deviation=False))
         if not self.base.ok:
@@ -287,25 +284,26 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
     `replanner` (its base plan should be `trajectory`) the versions it makes apply from their targets."""
     from tsr_controller.tracking import TrajectoryVersions
 
+    from . import approaches
+
     w0, c0 = time.perf_counter(), time.process_time()
     versions = None
+    flown = {int(round(trajectory.start_time * 1e9)): trajectory}
     if replanner is not None:
         versions = TrajectoryVersions()
         versions.add(trajectory, 0, replanner.capture_ns)
     end = float(trajectory.t[-1]) if cfg.end_time_s is None else float(cfg.end_time_s)
     plant, sensor, actuators = build_plant(cfg.plant, end)
-    tracker = build_tracker(cfg.controller, trajectory)
+    ctrl = approaches.make(cfg, trajectory, **({"reference": _fast_reference(trajectory)}
+                                              if cfg.approach == "chapter" else {}))
+    has_mode = hasattr(ctrl, "mode")
     period_ns = plant.config.period_ns
     ts, xs, ys, applied, commanded, refs = [], [], [], [], [], []
     modes = {"tracking": 0, "holding_final": 0, "waiting": 0, "invalid_state": 0}
     u_hold = (0.0, 0.0, 0.0, 0.0)  # the plant holds zero until a command arrives
     status, reason = "ok", ""
-    decide, measure, accept, apply_act, advance = (tracker.decide_fast, sensor.measure, actuators.accept,
-                                                    actuators.apply, plant.advance)
-    # a plant without the coupled plant's running tension statistics but with tether_state() (the truth plant):
-    # sample it every period for the minimum tension and the slack share
-    track_tether = not hasattr(plant, "min_tension") and hasattr(plant, "tether_state")
-    tether: list = []
+    command, measure, accept, apply_act, advance = (ctrl.command, sensor.measure, actuators.accept,
+                                                     actuators.apply, plant.advance)
     ideal_sensor = sensor.config.ideal  # then the measurement is the true state, bit for bit: skip the copy
     nan6 = (math.nan,) * 6
     ns = 1_000_000_000
@@ -323,11 +321,16 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
             made = replanner.on_state(t_ns, t, y)
             if made is not None and made[1] is not None:
                 versions.add(made[1], made[0], replanner.capture_ns)
+                flown[made[0]] = made[1]
             sel = versions.on_state(t_ns)
-            if sel.trajectory is not None and sel.trajectory is not tracker.trajectory:
-                tracker.set_trajectory(sel.trajectory)
-        u, mode, _sat, x_ref = decide(t, y)
-        modes[mode] += 1
+            if sel.trajectory is not None and sel.trajectory is not ctrl.trajectory:
+                ctrl.set_trajectory(sel.trajectory)
+        u = command(t_ns, y)
+        if has_mode:
+            mode, x_ref = ctrl.mode, getattr(ctrl, "x_ref", None)
+            modes[mode] = modes.get(mode, 0) + 1
+        else:
+            mode, x_ref = "tracking", None
         refs.append(x_ref if x_ref is not None else nan6)
         if plant.finished:
             break
@@ -343,18 +346,14 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
             status, reason = "diverged", str(exc)
             break
         applied.append(a)
-        if track_tether:
-            tether.append(plant.tether_state())
+    from .summary import PlantReport
+
     stats = plant_statistics(plant)
-    if tether:
-        tensions = [float(d.get("tension_C_N", math.nan)) for d in tether]
-        stats["min_tension_N"] = float(np.nanmin(tensions)) if np.isfinite(tensions).any() else math.nan
-        stats["slack_percent"] = 100.0 * sum(bool(d.get("slack", False)) for d in tether) / len(tether)
-        stats["max_bow_m"] = max(float(d.get("max_bow_m", math.nan)) for d in tether)
     stats["dropped_commands"] = actuators.dropped
     return LoopResult(status, reason, np.array(ts), np.array(xs), np.array(ys) if record_y else np.empty((0, 6)),
                       np.array(applied).reshape(-1, 4), np.array(commanded).reshape(-1, 4), np.array(refs), modes,
-                      stats, time.perf_counter() - w0, time.process_time() - c0)
+                      stats, time.perf_counter() - w0, time.process_time() - c0, PlantReport.of_plant(plant), flown,
+                      cfg)
 
 
 def plant_statistics(plant) -> dict:
@@ -375,51 +374,28 @@ def plant_statistics(plant) -> dict:
     return out
 
 
-def summarize(res: LoopResult, trajectory, d: float = model.Params.d) -> dict:
-    """The run metrics (tsr_msgs_py.metrics definitions) on the true states and the applied inputs."""
-    from tsr_msgs_py import metrics
+def summarize(res: LoopResult, trajectory, d: float | None = None, spec=None):
+    """The run's RunSummary (tsr_sil.summary.build, the one builder tsr_sil.run uses too) on the true states and
+    the applied inputs. `spec`: the RunSpec flown (default: the one the LoopConfig came from, else the default
+    spec); `d` overrides the C-B distance of the metrics."""
+    from . import summary
+    from .spec import RunSpec
 
-    n = res.applied.shape[0]
-    t, x = res.t[: n + 1], res.x[: n + 1]
-    out = {"status": res.status, "reason": res.reason, "steps": n, "wall_s": res.wall_s}
-    if n == 0:
-        return out
-    c, b = metrics.points_c_b(x, d)
-    cap = np.asarray(metrics.CAPTURE_POINT_XZ_M)
-    out["final_error_C_m"] = float(np.linalg.norm(c[-1] - cap))
-    out["final_error_B_m"] = float(np.linalg.norm(b[-1] - cap))
-    out["fuel"] = metrics.fuel(t, res.applied)
-    out["saturation_percent"] = metrics.saturation_percent(res.applied)
-    e = x - res.x_ref[: n + 1]
-    for i, name in ((0, "l"), (2, "theta"), (4, "phi")):
-        out[f"max_error_{name}"] = float(np.nanmax(np.abs(e[:, i])))
-        out[f"rms_error_{name}"] = float(np.sqrt(np.nanmean(e[:, i] ** 2)))
-    c_ref = metrics.points_c_b(res.x_ref[: n + 1], d)[0]
-    out["max_position_error_C_m"] = float(np.nanmax(np.linalg.norm(c - c_ref, axis=1)))
-    out["min_tension_N"] = res.plant_stats.get("min_tension_N", math.nan)
-    out["slack_percent"] = res.plant_stats.get("slack_percent", math.nan)
-    ts = res.plant_stats.get("tether_state")
-    if ts:
-        out["tether_state"] = ts
-    out["dropped_commands"] = res.plant_stats.get("dropped_commands", 0)
-    out["modes"] = dict(res.modes)
-    return out
+    if spec is None:
+        spec = getattr(res.config, "spec", None) or RunSpec()
+    reference = summary.reference_of(res.versions, trajectory) if res.versions else trajectory
+    tf = float(trajectory.t[-1] + trajectory.start_time)
+    return summary.build(spec, runner="core", t=res.t, x=res.x, applied=res.applied, reference=reference,
+                         status=res.status, reason=res.reason, plant=res.plant_report,
+                         plan_info=dict(getattr(trajectory, "info", {}) or {}), tf_s=tf, wall_s=res.wall_s, d=d,
+                         modes=dict(res.modes), dropped_commands=int(res.plant_stats.get("dropped_commands", 0)),
+                         processes=False, metrics_from="truth", lockstep_timeouts=0, rejected_commands=0)
 
 
 # --------------------------------------------------------------------------------------------- tsr-sil mirror
 def config_from_sil_args(args) -> tuple[LoopConfig, PlanSpec]:
-    """The LoopConfig and PlanSpec that `tsr-sil` with these parsed arguments flies (in-process)."""
-    from . import sil
+    """The LoopConfig and PlanSpec that `tsr-sil` with these parsed arguments flies (through its RunSpec)."""
+    from .sil_args import spec_from_args
 
-    plant = sil.plant_values(args, 1e6)
-    for k in ("end_time_s", "autostart", "lockstep_timeout_s"):
-        plant.pop(k, None)
-    import yaml
-    for item in getattr(args, "plant_param", None) or []:  # tsr-sil --plant-param NAME=VALUE (YAML values)
-        name, _, value = item.partition("=")
-        plant[name.strip()] = yaml.safe_load(value) if value.strip() else ""
-    ctrl = sil.controller_overrides(args.controller, args.schedule, args.rate)
-    ctrl.pop("use_sim_time", None)
-    spec = PlanSpec(model=args.model, tf_s=args.tf, min_tension_N=args.min_tension)
-    return LoopConfig(plant=plant, controller=ctrl), spec
-
+    spec = spec_from_args(args)
+    return spec.loop_config(), spec.plan_spec()

@@ -70,7 +70,7 @@ def experiments(out_dir: Path | None, progress, plant_model: str = "coupled") ->
 
 
 def _tether_row(r: dict) -> dict:
-    t = r.get("tether", {})
+    t = r.get("tether") or {}  # None: not the beads plant
     return {"final_error_C_m": r["final_error_C_m"], "fuel_total_Ns": r["fuel"]["total"],
             "slack_percent": r.get("slack_percent"), "max_bow_m": t.get("max_bow_m", 0.0),
             "final_paid_out_m": t.get("final_paid_out_m"), "final_chord_PC_m": t.get("final_chord_PC_m"),

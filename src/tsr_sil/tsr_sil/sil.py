@@ -9,8 +9,6 @@ this process's life; this process only calls services, watches the children, mon
 from __future__ import annotations
 
 import argparse
-
-from tsr_msgs_py.cli_checks import OneLineParser  # errors: one stderr line, exit 2
 import json
 import math
 import os
@@ -21,224 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from tsr_plant import model
-from tsr_plant.plant_core import PLANT_VARIANTS
-
+from .sil_args import (CONTROLLERS, GRAPH_CHECK_S, MODELS, PLANT_MODELS, UsageError,  # noqa: F401  (the CLI)
+                       build_parser, parse_assignments, spec_from_args, options_from_args, validate)
 from .sil_children import ChildDied, Children, executable
-from .sil_monitor import Monitor, json_safe, summarize
+from .sil_monitor import Monitor, json_safe, stream_report
+from .spec import RunnerOptions, RunSpec
+from .summary import PlantReport, RunSummary, build as build_summary, reference_of
 
-MODELS = model.VARIANTS
-PLANT_MODELS = PLANT_VARIANTS
-CONTROLLERS = ("coordinated", "traditional", "open-loop", "attitude-only")
-# accepted option ranges (inclusive); the reason is printed with the refusal
-RATE_RANGE_HZ = (0.5, 1000.0)
-TF_RANGE_S = (1.0, 5000.0)  # the planner's tf_s range
-DEVIATION_ANGLE_RANGE_DEG = (-45.0, 45.0)
-MIN_TENSION_RANGE_N = (0.0, 1.0)  # above ~1 N no plan within the thrust and deploy limits exists
-TIMEOUT_RANGE_S = (1.0, 86400.0)
-REPLAN_PERIOD_RANGE_S = (0.0, 5000.0)  # 0: no replanning
-REPLAN_MIN_HORIZON_RANGE_S = (1.0, 5000.0)
-REPLAN_WAIT_RANGE_S = (0.1, 3600.0)
-GRAPH_CHECK_S = 1.0  # wall time spent looking for a TSR graph already running on the domain
 END_GRACE_S = 3.0  # after the plant finished: wall time to wait for samples still in flight
-
-
-class UsageError(ValueError):
-    """A command-line input is not acceptable; the message names it and says why."""
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = OneLineParser(prog="tsr-sil", description=__doc__.splitlines()[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--scenario", default="chapter", choices=["chapter"], help="scenario (section 5.3)")
-    p.add_argument("--deviation", action="store_true", help="chapter's initial deviations: +0.1 m, +5 deg")
-    p.add_argument("--deviation-length", type=float, default=0.1, help="initial length deviation with --deviation [m]")
-    p.add_argument("--deviation-angle", type=float, default=5.0, help="initial theta deviation with --deviation [deg]")
-    p.add_argument("--model", default="coupled", choices=MODELS, help="model the planner transcribes")
-    p.add_argument("--plant-model", default="coupled", choices=PLANT_MODELS,
-                   help="model the plant integrates (beads: the lumped-mass elastic tether, the truth plant)")
-    p.add_argument("--beads", type=int, default=None, metavar="N",
-                   help="beads plant: number of beads on the reference length (default: the plant's, 20)")
-    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a parameter on every node that declares it (repeatable; e.g. mu=0.0054)")
-    p.add_argument("--controller", default="coordinated", choices=CONTROLLERS,
-                   help="tracking law; open-loop applies u* only, attitude-only closes only the phi loop")
-    p.add_argument("--schedule", default="scheduled", choices=["scheduled", "constant"], help="theta gain schedule")
-    p.add_argument("--rate", type=float, default=10.0, help="control rate [Hz]")
-    p.add_argument("--tf", type=float, default=None, help="fixed final time for the plan [s] (planner default if unset)")
-    p.add_argument("--cost", default="energy", choices=["energy", "fuel"],
-                   help="plan objective: energy (the chapter's int 1/2 sum F^2 dt) or fuel (int sum |F| dt; "
-                        "a fuel plan takes 0.5-2 min)")
-    p.add_argument("--min-tension", type=float, default=None,
-                   help="plan with tether tension >= this at every node [N] (default: unconstrained, as the chapter)")
-    p.add_argument("--plant-param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a plant-node parameter (repeatable; YAML value syntax, e.g. mu=0.0054)")
-    p.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a controller-node parameter (repeatable)")
-    p.add_argument("--planner-param", action="append", default=[], metavar="NAME=VALUE",
-                   help="set a planner-node parameter (repeatable)")
-    p.add_argument("--vis-period", type=float, default=0.5, metavar="S",
-                   help="simulated time between robot pose / tether marker messages (0: every period) [s]")
-    p.add_argument("--plan", type=Path, default=None, help="use this saved plan (tsr-plan --out) instead of planning")
-    p.add_argument("--bag", type=Path, default=None, help="record the run to this MCAP file")
-    p.add_argument("--bag-topics", nargs="+", default=None, help="topics to record (default: all TSR topics)")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr, child nodes' stderr discarded")
-    p.add_argument("--processes", action="store_true", help="one OS process per node (ros2 run executables)")
-    p.add_argument("--timeout", type=float, default=600.0, help="wall-time limit of the whole run [s]")
-    p.add_argument("--graph-check", type=float, default=GRAPH_CHECK_S, metavar="S",
-                   help="wall time to look for TSR nodes already running on the domain before starting (0: skip) [s]")
-    p.add_argument("--replan-period", type=float, default=0.0, metavar="S",
-                   help="receding horizon: the planner replans every S s of simulated time from the measured state "
-                        "to the same capture time (0: plan once); docs/replanning.md")
-    p.add_argument("--replan-latency", type=float, default=0.0, metavar="S",
-                   help="a replan triggered at t applies from t + S (the compute delay; 0 <= S < --replan-period)")
-    p.add_argument("--replan-min-horizon", type=float, default=20.0, metavar="S",
-                   help="replanning ends at the first replan whose remaining horizon t_f - (t + latency) is below S")
-    p.add_argument("--replan-wait", type=float, default=60.0, metavar="S",
-                   help="wall time the controller defers its answer at a version's start waiting for it, then "
-                        "keeps the current one (late replan)")
-    return p
-
-
-def _in_range(value: float, bounds: tuple[float, float], option: str, unit: str) -> None:
-    lo, hi = bounds
-    if not (math.isfinite(value) and lo <= value <= hi):
-        raise UsageError(f"{option} {value:g} is outside [{lo:g}, {hi:g}] {unit}")
-
-
-def parse_assignments(items: list[str], option: str) -> dict:
-    """NAME=VALUE pairs, values in YAML syntax (numbers, true/false, [lists], strings)."""
-    import yaml
-
-    out = {}
-    for item in items:
-        name, sep, text = item.partition("=")
-        if not sep or not name.strip():
-            raise UsageError(f"{option} {item!r}: expected NAME=VALUE")
-        try:
-            value = yaml.safe_load(text) if text.strip() else ""
-        except yaml.YAMLError as exc:
-            raise UsageError(f"{option} {item!r}: value is not valid YAML ({str(exc).splitlines()[0]})") from None
-        value = _numbers(value)
-        if any(isinstance(v, float) and not math.isfinite(v) for v in (value if isinstance(value, list) else [value])):
-            raise UsageError(f"{option} {item!r}: value must be finite")
-        out[name.strip()] = value
-    return out
-
-
-def _numbers(value):
-    """YAML 1.1 reads 2e-5 (no dot) as a string: take such strings as the floats they spell."""
-    if isinstance(value, list):
-        items = [_numbers(v) for v in value]
-        if any(isinstance(v, float) for v in items):  # [0.5, 0] is a double array, not a mixed one
-            items = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in items]
-        return items
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return value
-    return value
-
-
-def validate(args) -> None:
-    """Refuse bad options before any work starts (raises UsageError naming the option)."""
-    _in_range(args.rate, RATE_RANGE_HZ, "--rate", "Hz")
-    if args.tf is not None:
-        _in_range(args.tf, TF_RANGE_S, "--tf", "s")
-    _in_range(args.deviation_angle, DEVIATION_ANGLE_RANGE_DEG, "--deviation-angle", "deg")
-    l0 = 1.0  # scenario.INITIAL_LENGTH_M
-    if not (math.isfinite(args.deviation_length) and -l0 < args.deviation_length <= 1000.0):
-        raise UsageError(f"--deviation-length {args.deviation_length:g} must be in (-{l0:g}, 1000] m "
-                         "(the initial tether length must stay > 0)")
-    if args.min_tension is not None:
-        _in_range(args.min_tension, MIN_TENSION_RANGE_N, "--min-tension", "N")
-    _in_range(args.timeout, TIMEOUT_RANGE_S, "--timeout", "s")
-    _in_range(args.vis_period, (0.0, 1e6), "--vis-period", "s")
-    _in_range(args.graph_check, (0.0, 600.0), "--graph-check", "s")
-    _validate_replan(args)
-    if args.beads is not None and not 1 <= args.beads <= 200:
-        raise UsageError(f"--beads {args.beads} is outside [1, 200]")
-    everyone = parse_assignments(args.param, "--param")
-    args.plant_overrides = {**everyone, **parse_assignments(args.plant_param, "--plant-param")}
-    if args.beads is not None:
-        args.plant_overrides.setdefault("n_beads", int(args.beads))
-    args.controller_extra = {**everyone, **parse_assignments(args.controller_param, "--controller-param")}
-    args.planner_extra = {**everyone, **parse_assignments(args.planner_param, "--planner-param")}
-    if args.plan is not None:
-        from tsr_msgs_py.views import Trajectory
-        if not args.plan.is_file():
-            raise UsageError(f"--plan {args.plan}: no such file")
-        try:
-            args.saved_plan = Trajectory.load(args.plan)
-        except Exception as exc:
-            raise UsageError(f"--plan {args.plan}: not a readable trajectory ({exc})") from None
-    if args.bag is not None:
-        _check_writable(args.bag, "--bag")
-
-
-def _validate_replan(args) -> None:
-    period = float(getattr(args, "replan_period", 0.0))
-    latency = float(getattr(args, "replan_latency", 0.0))
-    _in_range(period, REPLAN_PERIOD_RANGE_S, "--replan-period", "s")
-    if period > 0 and period < 1.0 / args.rate:
-        raise UsageError(f"--replan-period {period:g} is below the control period {1.0 / args.rate:g} s")
-    if not (math.isfinite(latency) and latency >= 0):
-        raise UsageError(f"--replan-latency {latency:g} must be >= 0 s")
-    if period == 0 and latency != 0:
-        raise UsageError("--replan-latency needs --replan-period > 0")
-    if period > 0 and latency >= period:
-        raise UsageError(f"--replan-latency {latency:g} must be below --replan-period {period:g} s")
-    _in_range(float(getattr(args, "replan_min_horizon", 20.0)), REPLAN_MIN_HORIZON_RANGE_S,
-              "--replan-min-horizon", "s")
-    _in_range(float(getattr(args, "replan_wait", 60.0)), REPLAN_WAIT_RANGE_S, "--replan-wait", "s")
-    if period > 0 and args.plan is not None:
-        raise UsageError("--replan-period needs the planner node: not with --plan")
-
-
-def replanning(args) -> bool:
-    return float(getattr(args, "replan_period", 0.0)) > 0
-
-
-def replan_values(args, controller: bool) -> dict:
-    """The replanning parameters of the planner node (controller: plus the wait), empty when off."""
-    if not replanning(args):
-        return {}
-    values = {"replan_period_s": float(args.replan_period), "replan_latency_s": float(args.replan_latency),
-              "replan_min_horizon_s": float(args.replan_min_horizon)}
-    if controller:
-        values["replan_wait_s"] = float(args.replan_wait)
-    return values
-
-
-def _check_writable(path: Path, option: str) -> None:
-    if path.is_dir():
-        raise UsageError(f"{option} {path}: is a directory")
-    parent = path.parent if str(path.parent) else Path(".")
-    existing = parent
-    while not existing.exists():
-        existing = existing.parent
-    if not existing.is_dir():
-        raise UsageError(f"{option} {path}: {existing} is not a directory")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise UsageError(f"{option} {path}: directory {existing} is not writable")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise UsageError(f"{option} {path}: file is not writable")
-
-
-def controller_overrides(kind: str, schedule: str, rate: float) -> dict:
-    """Parameters of the controller node for a --controller choice."""
-    values = {"gain_schedule": schedule, "control_period_s": 1.0 / rate, "use_sim_time": True}
-    if kind in ("coordinated", "traditional"):
-        values["mode"] = kind
-    elif kind == "open-loop":
-        values.update(mode="traditional", k_pl=0.0, k_dl=0.0, k_pth_scheduled=0.0, k_dth_scheduled=0.0,
-                      k_pth_constant=0.0, k_dth_constant=0.0, k_pph=0.0, k_dph=0.0)
-    elif kind == "attitude-only":
-        values.update(mode="traditional", k_pl=0.0, k_dl=0.0, k_pth_scheduled=0.0, k_dth_scheduled=0.0,
-                      k_pth_constant=0.0, k_dth_constant=0.0)
-    return values
 
 
 def _progress(msg: str, quiet: bool) -> None:
@@ -246,28 +34,21 @@ def _progress(msg: str, quiet: bool) -> None:
         print(f"[tsr-sil] {msg}", file=sys.stderr, flush=True)
 
 
-def plant_values(args, tf: float) -> dict:
-    values = {"model_variant": args.plant_model, "control_period_s": 1.0 / args.rate,
-              "apply_deviation": args.deviation, "deviation_length_m": float(args.deviation_length),
-              "deviation_angle_deg": float(args.deviation_angle), "end_time_s": tf, "autostart": False,
-              "lockstep_timeout_s": 2.0, "visualization_period_s": float(getattr(args, "vis_period", 0.0))}
-    if replanning(args):  # the plant must outwait the controller's deferred answer at a version's start
-        values["lockstep_timeout_s"] = max(2.0, float(args.replan_wait) + 5.0)
-    values.update(getattr(args, "plant_overrides", {}))
+def plant_values(spec: RunSpec, options: RunnerOptions, tf: float) -> dict:
+    """The plant node's parameters: the spec's physics and the runner's settings (end, start, lockstep)."""
+    values = {**spec.plant_values(), "end_time_s": tf, "autostart": False, "lockstep_timeout_s": 2.0,
+              "visualization_period_s": float(options.visualization_period_s)}
+    if spec.replanning.on:  # the plant must outwait the controller's deferred answer at a version's start
+        values["lockstep_timeout_s"] = max(2.0, float(spec.replanning.wait_s) + 5.0)
     return values
 
 
-def planner_values(args) -> dict:
-    values = {"model": args.model, "use_sim_time": True, "cost": getattr(args, "cost", "energy")}
-    if values["cost"] == "fuel":  # the fuel plan's refinement needs more than the energy plan's defaults
-        values.update(max_wall_time_s=120.0, max_refinements=20)
-    if args.min_tension is not None:
-        values["min_tether_tension_N"] = float(args.min_tension)
-    if args.tf is not None:
-        values.update(free_tf=False, tf_s=float(args.tf))
-    values.update(replan_values(args, controller=False))
-    values.update(getattr(args, "planner_extra", {}))
-    return values
+def controller_values(spec: RunSpec) -> dict:
+    return {**spec.controller_values(), "use_sim_time": True}
+
+
+def planner_values(spec: RunSpec) -> dict:
+    return {**spec.planner_values(), "use_sim_time": True}
 
 
 def _to_params(values: dict):
@@ -363,16 +144,19 @@ def _ros_args(values: dict) -> list[str]:
     return out
 
 
-def start_processes(args, ctrl_values, children: Children) -> None:
-    specs = [("plant", "tsr_plant", "plant_node", plant_values(args, 1e6)),
-             ("controller", "tsr_controller", "controller_node", ctrl_values)]
-    if args.plan is None:
-        specs.append(("planner", "tsr_planner", "planner_node", planner_values(args)))
-    for name, pkg, exe, values in specs:
-        children.start(exe, [executable(pkg, exe), *_ros_args(values)], quiet=args.quiet)
+def start_processes(spec: RunSpec, options: RunnerOptions, children: Children) -> None:
+    nodes = [("plant", "tsr_plant", "plant_node", plant_values(spec, options, 1e6)),
+             ("controller", "tsr_controller", "controller_node", controller_values(spec))]
+    if spec.plan_file is None:
+        nodes.append(("planner", "tsr_planner", "planner_node", planner_values(spec)))
+    for name, pkg, exe, values in nodes:
+        children.start(exe, [executable(pkg, exe), *_ros_args(values)], quiet=options.quiet)
 
 
-def run(args) -> dict:
+def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None) -> RunSummary:
+    """Fly `spec` through the ROS graph (planner, plant, controller nodes; in this process or one process each)
+    and summarize it (tsr_sil.summary.build, as tsr_sil.fly). A parsed tsr-sil Namespace is converted first
+    (spec_from_args / options_from_args)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
@@ -381,84 +165,86 @@ def run(args) -> dict:
 
     from tsr_msgs_py import topics
 
-    if not hasattr(args, "plant_overrides"):
-        validate(args)
+    if isinstance(spec, argparse.Namespace):
+        spec, options = validate(spec)
+    options = options or RunnerOptions()
+    bag = Path(options.bag) if options.bag else None
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    quiet = args.quiet
+    quiet = options.quiet
     _STOP.clear()
     previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    # EventsExecutor: ~3x the lockstep rate of the SingleThreadedExecutor here; but in rclpy 7.1.6 it
-    # cannot await coroutine callbacks (the planner's service) nor call subscriptions that take
-    # MessageInfo (the recorder's): SystemError. So planning always, and recording, use the former.
-    executor = SingleThreadedExecutor()
-    loop_executor = EventsExecutor() if not args.bag else None
     children = Children()
-    loop = Loop(executor, children)
-    nodes, recorder = [], None
-    try:
+    nodes, recorder, executor, loop_executor = [], None, None, None
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    try:  # from here on the finally shuts the context down, whatever fails
+        # EventsExecutor: ~3x the lockstep rate of the SingleThreadedExecutor here; but in rclpy 7.1.6 it
+        # cannot await coroutine callbacks (the planner's service) nor call subscriptions that take
+        # MessageInfo (the recorder's): SystemError. So planning always, and recording, use the former.
+        executor = SingleThreadedExecutor()
+        loop_executor = EventsExecutor() if bag is None else None
+        loop = Loop(executor, children)
         runner = rclpy.create_node("tsr_sil")
         nodes.append(runner)
         executor.add_node(runner)
-        check_graph_is_free(loop, runner, args.graph_check)
-        mon = Monitor(runner, 1.0 / args.rate, truth=any(k.startswith("sensor_") for k in args.plant_overrides))
-        if args.bag:
+        check_graph_is_free(loop, runner, options.graph_check_s)
+        mon = Monitor(runner, 1.0 / spec.rate_hz, truth=any(k.startswith("sensor_") for k in spec.plant_values()))
+        if bag is not None:
             from tsr_msgs_py.recorder_node import BagRecorder
-            args.bag.parent.mkdir(parents=True, exist_ok=True)
-            recorder = BagRecorder("tsr_bag_recorder", str(args.bag), topics=args.bag_topics)
+            bag.parent.mkdir(parents=True, exist_ok=True)
+            topics_ = list(options.bag_topics) if options.bag_topics else None
+            if topics_ == ["all"]:
+                topics_ = "all"
+            recorder = BagRecorder("tsr_bag_recorder", str(bag), topics=topics_)
             executor.add_node(recorder)
             nodes.append(recorder)
-        ctrl_values = controller_overrides(args.controller, args.schedule, args.rate)
-        ctrl_values.update(replan_values(args, controller=True))
-        ctrl_values.update(args.controller_extra)
         plant = controller = planner = None
-        if args.processes:
-            start_processes(args, ctrl_values, children)
+        if options.processes:
+            start_processes(spec, options, children)
         else:
             from tsr_controller.controller_node import ControllerNode
             from tsr_plant.plant_node import PlantNode
             try:
-                controller = ControllerNode(parameter_overrides=_to_params(ctrl_values))
-                plant = PlantNode(parameter_overrides=_to_params(plant_values(args, 1e6)))
+                controller = ControllerNode(parameter_overrides=_to_params(controller_values(spec)))
+                plant = PlantNode(parameter_overrides=_to_params(plant_values(spec, options, 1e6)))
             except Exception as exc:
                 raise UsageError(f"node parameters refused: {exc}") from None
             nodes += [controller, plant]
             for n in (controller, plant):
                 executor.add_node(n)
-            if args.plan is None:
+            if spec.plan_file is None:
                 from tsr_planner.planner_node import PlannerNode
                 try:
-                    planner = PlannerNode(parameter_overrides=_to_params(planner_values(args)))
+                    planner = PlannerNode(parameter_overrides=_to_params(planner_values(spec)))
                 except Exception as exc:
                     raise UsageError(f"planner parameters refused: {exc}") from None
                 nodes.append(planner)
                 executor.add_node(planner)
         # plan
         t0 = time.monotonic()
-        if args.plan is not None:
-            saved = args.saved_plan
+        if spec.plan_file is not None:
+            from tsr_msgs_py.views import Trajectory
+            saved = Trajectory.load(spec.plan_file)
             pub = runner.create_publisher(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)
             pub.publish(saved.to_msg())
             mon.plan_info = {k: v for k, v in saved.info.items() if not isinstance(v, (list, dict))}
-            _progress(f"using saved plan {args.plan}", quiet)
+            _progress(f"using saved plan {spec.plan_file}", quiet)
         else:
-            _progress(f"planning on the {args.model} model ...", quiet)
-            ok, message = _call_trigger(loop, runner, topics.PLAN_SERVICE, args.timeout)
+            _progress(f"planning on the {spec.plan_model} model ...", quiet)
+            ok, message = _call_trigger(loop, runner, topics.PLAN_SERVICE, options.timeout_s)
             if not ok:
                 raise RuntimeError(f"planning failed: {message}")
             _progress(f"plan: {message}", quiet)
         loop.until(lambda: mon.trajectory is not None, 30, "the trajectory")
-        if args.plan is None:
+        if spec.plan_file is None:
             # the runner re-serves the active plan (latched): a controller restarted after the planner
             # died still gets it
             pub = runner.create_publisher(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)
             pub.publish(mon.trajectory_msg)
-        tf = float(mon.trajectory.t[-1])
-        args.tf_used = tf
+        tf = float(mon.trajectory.t[-1]) if spec.end_time_s is None else float(spec.end_time_s)
         mon.end_time_s = tf
         plan_wall = time.monotonic() - t0
         # configure and start the plant
-        if args.processes:
+        if options.processes:
             set_remote_parameters(loop, runner, "/plant", {"end_time_s": tf})
             # the controller must hold the plan before the first state, or it answers t = 0 with the
             # safe command (a race that made --processes runs differ)
@@ -474,13 +260,13 @@ def run(args) -> dict:
         command_subs = 1 + (topics.COMMAND in recorded)  # plant, recorder
         loop.until(lambda: runner.count_subscribers(topics.STATE) >= state_subs
                    and runner.count_subscribers(topics.COMMAND) >= command_subs, 30, "subscribers")
-        _progress(f"closed loop to t_f = {tf:.1f} s at {args.rate:g} Hz ({args.plant_model} plant, "
-                  f"{args.controller} control)", quiet)
+        _progress(f"closed loop to t_f = {tf:.1f} s at {spec.rate_hz:g} Hz ({spec.plant_model} plant, "
+                  f"{spec.controller} control)", quiet)
         if loop_executor is not None:
             for n in nodes:
                 # the planner's services are coroutines the EventsExecutor cannot await: it stays idle on the
                 # first executor, except when it replans periodically (plain state callback + worker thread)
-                if n is not planner or replanning(args):
+                if n is not planner or spec.replanning.on:
                     executor.remove_node(n)
                     loop_executor.add_node(n)
             loop.executor = loop_executor
@@ -488,25 +274,21 @@ def run(args) -> dict:
         ok, message = _call_trigger(loop, runner, topics.PLANT_START_SERVICE, 30)
         if not ok:
             raise RuntimeError(f"plant did not start: {message}")
-        wall = _fly(loop, mon, tf, args, t1, quiet)
+        wall = _fly(loop, mon, tf, spec.rate_hz, options.timeout_s, t1, quiet)
         # the input applied over the last period arrives after the last state
         last_k = mon.states.last_k
         try:
             loop.until(lambda: mon.applied.missing(last_k - 1) == 0, END_GRACE_S, "the last applied command")
         except TimeoutError:
             pass  # reported as missing in the summary
-        d = float(args.plant_overrides.get("d", model.Params().d))
-        out = summarize(mon, d, wall, args, args.plant_model)
-        out.update(_run_info(args, mon, wall))
+        out = summarize(spec, options, mon, tf, wall)
         out["plan_wall_s"] = plan_wall
-        if replanning(args):
-            out["replanning"] = replan_summary(mon, args)
+        if spec.replanning.on:
+            out["replanning"] = replan_summary(mon, spec)
             busy = wall - out["replanning"]["deferred_wall_s"]
             out["replanning"]["steps_per_s_excluding_waits"] = out["steps"] / busy if busy > 0 else None
             out.update({k: out["replanning"][k] for k in ("replan_count", "replan_solve_time_s", "replan_failures",
                                                           "late_replans")})
-        if mon.diverged:
-            out["diverged"] = mon.diverged
         return out
     finally:
         if recorder is not None:
@@ -516,19 +298,46 @@ def run(args) -> dict:
             except Exception as exc:
                 _progress(f"bag drain stopped early: {exc!r}", quiet)
             recorder.close()  # finalize the bag also after a signal or a failure
-            _progress(f"bag {args.bag} closed: {sum(recorder.counts().values())} messages", quiet)
+            _progress(f"bag {bag} closed: {sum(recorder.counts().values())} messages", quiet)
         children.stop()
-        executor.shutdown()
-        if loop_executor is not None:
-            loop_executor.shutdown()
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
+        for ex in (executor, loop_executor):
+            if ex is not None:
+                ex.shutdown()
+        try:
+            for n in nodes:
+                n.destroy_node()
+        finally:
+            rclpy.try_shutdown()  # a context left initialized would refuse the next run in this process
         for sig, handler in previous.items():
             signal.signal(sig, handler)
 
 
-def replan_summary(mon: Monitor, args) -> dict:
+def summarize(spec: RunSpec, options: RunnerOptions, mon: Monitor, tf: float, wall_s: float) -> RunSummary:
+    """The RunSummary of the monitored streams (the one builder, tsr_sil.summary.build)."""
+    from tsr_plant import model
+
+    states, applied = mon.aligned()
+    n = min(len(states) - 1, len(applied))
+    plant_diag = mon.diagnostics.get("tsr_plant", {})
+    ctrl_diag = mon.diagnostics.get("tsr_controller", {})
+    final = mon.final_plant_values()
+    traj = mon.trajectory
+    return build_summary(
+        spec, runner="ros", t=states[:, 0] if len(states) else [], x=states[:, 1:] if len(states) else [],
+        applied=applied[:n, 1:], reference=reference_of(mon.versions, traj), status="ok", reason="",
+        plant=PlantReport.of_status(final), plan_info=mon.plan_info,
+        tf_s=float(traj.t[-1] + traj.start_time) if traj is not None else None, wall_s=wall_s,
+        lockstep_timeouts=int(float(plant_diag.get("lockstep_timeouts", -1))),
+        rejected_commands=int(float(plant_diag.get("rejected_commands", -1))),
+        dropped_commands=int(float(final["dropped_commands"])) if "dropped_commands" in final else None,
+        controller_clipped_percent={name: 100.0 * int(float(ctrl_diag.get(f"saturated_steps_{name}", 0))) / max(1, n)
+                                    for name in model.INPUT_NAMES},
+        stream=stream_report(mon, int(round(tf * 1e9 / mon.period_ns))),
+        metrics_from="truth" if mon.truth is not None and len(mon.truth) else "state",
+        processes=bool(options.processes), bag=options.bag, diverged=mon.diverged or "")
+
+
+def replan_summary(mon: Monitor, spec: RunSpec) -> dict:
     """Periodic replans seen on /tsr/planner/status and the controller's account of the versions."""
     from tsr_planner.receding import percentile
 
@@ -538,8 +347,8 @@ def replan_summary(mon: Monitor, args) -> dict:
     ctrl = mon.diagnostics.get("tsr_controller", {})
     stopped = next((r for r in mon.replans if r.get("status") == "stopped"), None)
     return {
-        "period_s": float(args.replan_period), "latency_s": float(args.replan_latency),
-        "min_horizon_s": float(args.replan_min_horizon), "wait_s": float(args.replan_wait),
+        "period_s": float(spec.replanning.period_s), "latency_s": float(spec.replanning.latency_s),
+        "min_horizon_s": float(spec.replanning.min_horizon_s), "wait_s": float(spec.replanning.wait_s),
         "replan_count": len(ok), "replan_attempts": len(done),
         "replan_failures": len(done) - len(ok),
         "replan_solve_time_s": {"max": max(times) if times else None, "p95": percentile(times, 95),
@@ -581,11 +390,11 @@ def _deviation_from_plan(mon: Monitor) -> dict:
     return out
 
 
-def _fly(loop: Loop, mon: Monitor, tf: float, args, t1: float, quiet: bool) -> float:
+def _fly(loop: Loop, mon: Monitor, tf: float, rate_hz: float, timeout_s: float, t1: float, quiet: bool) -> float:
     """Spin until the plant finished and every state up to t_f arrived (or the grace after the end ran out)."""
-    last_k = int(round(tf * args.rate))
+    last_k = int(round(tf * rate_hz))
     last_report = t1
-    deadline = t1 + args.timeout
+    deadline = t1 + timeout_s
     finished_at = None
     while True:
         loop.once()
@@ -599,32 +408,12 @@ def _fly(loop: Loop, mon: Monitor, tf: float, args, t1: float, quiet: bool) -> f
             if now - finished_at > END_GRACE_S:
                 break  # samples lost on the way: counted in the summary, not waited for
         if now > deadline:
-            raise TimeoutError(f"closed loop did not finish within {args.timeout:g} s "
+            raise TimeoutError(f"closed loop did not finish within {timeout_s:g} s "
                                f"(last state at t = {mon.latest_state_time():.1f} s of {tf:.1f} s)")
         if not quiet and now - last_report > 2.0:
             last_report = now
             _progress(f"t = {mon.latest_state_time():7.1f} / {tf:.1f} s", quiet)
     return time.monotonic() - t1
-
-
-def _run_info(args, mon: Monitor, wall_s: float) -> dict:
-    traj = mon.trajectory
-    sim = mon.latest_state_time()
-    steps = max(0, len(mon.states) - 1)
-    out = {
-        "scenario": args.scenario, "deviation": bool(args.deviation),
-        "plan_model": str(mon.plan_info.get("model", args.model)),
-        "plant_model": args.plant_model, "controller": args.controller, "gain_schedule": args.schedule,
-        "rate_hz": args.rate, "processes": bool(args.processes),
-        "plan": dict(mon.plan_info),
-        "plant_param": dict(args.plant_overrides),
-        "tf_s": float(traj.t[-1] + traj.start_time) if traj is not None else None,
-        "wall_s": wall_s, "real_time_factor": sim / wall_s if wall_s > 0 else None,
-        "steps_per_s": steps / wall_s if wall_s > 0 else None,
-    }
-    if args.bag:
-        out["bag"] = str(args.bag)
-    return out
 
 
 def format_summary(s: dict) -> str:
@@ -684,12 +473,12 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
         try:
-            validate(args)
+            spec, options = validate(args)
         except UsageError as exc:
             print(f"tsr-sil: {exc}", file=sys.stderr)
             return 2
         try:
-            summary = run(args)
+            summary = run(spec, options)
         except UsageError as exc:
             print(f"tsr-sil: {exc}", file=sys.stderr)
             return 2

@@ -211,72 +211,12 @@ class Monitor:
         return states, applied
 
 
-def summarize(mon: Monitor, d: float, wall_s: float, args, plant_variant: str) -> dict:
-    from tsr_msgs_py import metrics
-    from tsr_plant import model
-
-    states, applied = mon.aligned()
-    n = min(len(states) - 1, len(applied))
-    reference = mon.trajectory if len(mon.versions) <= 1 else PiecewiseReference(mon.versions)
-    out = metrics.summary(states[:, 0], states[:, 1:], applied[:n, 1:], d, reference)
-    plant_diag = mon.diagnostics.get("tsr_plant", {})
-    ctrl_diag = mon.diagnostics.get("tsr_controller", {})
-    out["lockstep_timeouts"] = int(float(plant_diag.get("lockstep_timeouts", -1)))
-    out["rejected_commands"] = int(float(plant_diag.get("rejected_commands", -1)))
-    out["controller_clipped_percent"] = {
-        name: 100.0 * int(float(ctrl_diag.get(f"saturated_steps_{name}", 0))) / max(1, n)
-        for name in model.INPUT_NAMES}
-    if plant_variant in model.VARIANTS and len(applied):
-        tension = np.array([model.tether_force_at_C(x, u, plant_variant)[0]
-                            for x, u in zip(states[:n, 1:], applied[:n, 1:])])
-        out["min_tether_tension_N"] = float(tension.min()) if tension.size else None
-        out["slack_percent"] = 100.0 * float(np.mean(tension < 0)) if tension.size else None
-    final = mon.final_plant_values()
-    if "run_max_bow_m" in final:  # the beads truth plant
-        f = lambda k: float(final[k])  # noqa: E731
-        out["tether"] = {
-            "min_tension_C_N": f("run_min_tension_C_N"), "max_tension_C_N": f("run_max_tension_C_N"),
-            "min_tension_P_N": f("run_min_tension_P_N"), "max_tension_P_N": f("run_max_tension_P_N"),
-            "slack_percent": 100.0 * f("slack_steps") / max(1.0, f("steps")),
-            "max_bow_m": f("run_max_bow_m"), "max_bow_time_s": f("run_max_bow_time_s"),
-            "max_bow_chord_m": f("run_max_bow_chord_m"),
-            "final_chord_PC_m": f("chord_length_m"), "final_paid_out_m": f("paid_out_length_m"),
-        }
-        out["min_tether_tension_N"] = out["tether"]["min_tension_C_N"]
-        out["slack_percent"] = out["tether"]["slack_percent"]
-    expected_k = int(round(float(args.tf_used) * 1e9 / mon.period_ns)) if getattr(args, "tf_used", None) else -1
-    out["stream"] = {
+def stream_report(mon: Monitor, expected_k: int) -> dict:
+    """What arrived of the lockstep streams and what was ignored (the summary's `stream`)."""
+    return {
         "states_received": len(mon.states), "applied_received": len(mon.applied),
         "states_missing": mon.states.missing(expected_k) if expected_k >= 0 else None,
         "states_ignored": dict(mon.states.ignored), "applied_ignored": dict(mon.applied.ignored),
         "last_ignored_reason": mon.states.last_problem or mon.applied.last_problem,
         "trajectories_rejected": mon.rejected_trajectories, "listener_errors": mon.listener_errors,
     }
-    out["steps"] = max(0, len(states) - 1)
-    out["metrics_from"] = "truth" if mon.truth is not None and len(mon.truth) else "state"
-    return out
-
-
-class PiecewiseReference:
-    """The reference the controller tracked under periodic replanning: at time t the version with the latest
-    start <= t (trajectory interface of tsr_msgs_py.metrics: sample(t), t, x, u on absolute time, start_time 0)."""
-
-    start_time = 0.0
-
-    def __init__(self, versions: dict):
-        self.starts = sorted(versions)
-        self.trajs = [versions[s] for s in self.starts]
-        ts, xs, us = [], [], []
-        for i, tr in enumerate(self.trajs):
-            t_abs = tr.t + tr.start_time
-            keep = np.ones(t_abs.size, bool) if i + 1 == len(self.trajs) else t_abs < self.starts[i + 1] * 1e-9
-            ts.append(t_abs[keep])
-            xs.append(tr.x[keep])
-            us.append(tr.u[keep])
-        self.t, self.x, self.u = np.concatenate(ts), np.concatenate(xs), np.concatenate(us)
-
-    def sample(self, t: float):
-        import bisect
-        i = max(0, bisect.bisect_right(self.starts, int(round(t * 1e9))) - 1)
-        tr = self.trajs[i]
-        return tr.sample(t - tr.start_time)

@@ -1,0 +1,159 @@
+"""`RunSummary`: what a run gives back, built in one place (`build`) for both runners — `tsr_sil.run` (the ROS
+graph, from the monitor's streams and the plant's terminal status) and `tsr_sil.fly` (the core loop, from its
+arrays and the plant object) — so both have the same keys (`KEYS`) and, for the same streams, the same values.
+
+The metrics are tsr_msgs_py.metrics' (final errors of C and B, tracking errors against the reference, fuel,
+saturation); the tether figures are the plant's own running statistics (`PlantReport`: minimum tension at C,
+slack periods; the beads plant's run extremes), the same numbers the plant node reports on its status.
+A key that does not apply to a run is None (the ROS runner's stream counts in a core-loop run, say).
+"""
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import math
+
+import numpy as np
+
+KEYS = (
+    # outcome
+    "status", "reason", "diverged",
+    # what was flown
+    "scenario", "deviation", "approach", "plan_model", "plant_model", "controller", "gain_schedule", "rate_hz",
+    "plant_param", "plan", "tf_s", "spec",
+    # how
+    "runner", "processes", "bag",
+    # metrics (tsr_msgs_py.metrics.summary)
+    "sim_time_s", "steps", "final_state", "final_error_C_m", "final_error_B_m", "fuel", "saturation_percent",
+    "max_error_l", "rms_error_l", "final_error_l", "max_error_theta", "rms_error_theta", "final_error_theta",
+    "max_error_phi", "rms_error_phi", "final_error_phi", "plan_fuel", "final_error_C_to_plan_end_m",
+    "max_position_error_C_m", "settling_time_s",
+    # tether (the plant's statistics)
+    "min_tether_tension_N", "slack_percent", "tether",
+    # inputs and streams
+    "controller_clipped_percent", "modes", "dropped_commands", "lockstep_timeouts", "rejected_commands",
+    "stream", "metrics_from",
+    # replanning (None without)
+    "replanning", "replan_count", "replan_solve_time_s", "replan_failures", "late_replans",
+    # time
+    "wall_s", "plan_wall_s", "real_time_factor", "steps_per_s",
+)
+_METRIC_KEYS = ("sim_time_s", "steps", "final_state", "final_error_C_m", "final_error_B_m", "fuel",
+                "saturation_percent", "max_error_l", "rms_error_l", "final_error_l", "max_error_theta",
+                "rms_error_theta", "final_error_theta", "max_error_phi", "rms_error_phi", "final_error_phi",
+                "plan_fuel", "final_error_C_to_plan_end_m", "max_position_error_C_m", "settling_time_s")
+
+
+class RunSummary(dict):
+    """A run's summary: a dict with exactly the keys of `KEYS` (see the module doc)."""
+
+
+@dataclasses.dataclass
+class PlantReport:
+    """The plant's running statistics at the end of a run (tsr_plant.plant_core.Plant)."""
+
+    steps: int
+    min_tension_N: float  # minimum tether tension at C over the periods (inf: no step)
+    slack_steps: int  # periods with a slack tether
+    beads: dict | None = None  # beads plant: run extremes (Plant.tether_stats) and the final chord / paid-out length
+
+    @classmethod
+    def of_plant(cls, plant) -> "PlantReport":
+        beads = None
+        if plant.beads is not None:
+            rep = plant.tether_state()
+            beads = {**{k: float(v) for k, v in plant.tether_stats.items()},
+                     "chord_length_m": float(rep["chord_length_m"]), "paid_out_length_m": float(rep["paid_out_length_m"])}
+        return cls(int(plant.k), float(plant.min_tension), int(plant.slack_steps), beads)
+
+    @classmethod
+    def of_status(cls, values: dict) -> "PlantReport | None":
+        """From the plant node's terminal status values (strings; floats as repr, so exact)."""
+        if "min_tether_tension_N" not in values:
+            return None
+        beads = None
+        if "run_max_bow_m" in values:
+            beads = {k[4:]: float(v) for k, v in values.items() if k.startswith("run_")}
+            beads.update(chord_length_m=float(values["chord_length_m"]),
+                         paid_out_length_m=float(values["paid_out_length_m"]))
+        return cls(int(float(values["steps"])), float(values["min_tether_tension_N"]),
+                   int(float(values["slack_steps"])), beads)
+
+
+def _tether(report: PlantReport | None) -> dict:
+    if report is None:
+        return {"min_tether_tension_N": None, "slack_percent": None, "tether": None}
+    slack = 100.0 * report.slack_steps / max(1, report.steps)
+    out = {"min_tether_tension_N": report.min_tension_N if math.isfinite(report.min_tension_N) else None,
+           "slack_percent": slack, "tether": None}
+    b = report.beads
+    if b is not None:
+        out["tether"] = {
+            "min_tension_C_N": b["min_tension_C_N"], "max_tension_C_N": b["max_tension_C_N"],
+            "min_tension_P_N": b["min_tension_P_N"], "max_tension_P_N": b["max_tension_P_N"],
+            "slack_percent": slack, "max_bow_m": b["max_bow_m"], "max_bow_time_s": b["max_bow_time_s"],
+            "max_bow_chord_m": b["max_bow_chord_m"], "final_chord_PC_m": b["chord_length_m"],
+            "final_paid_out_m": b["paid_out_length_m"]}
+        out["min_tether_tension_N"] = b["min_tension_C_N"]
+    return out
+
+
+def build(spec, *, runner: str, t, x, applied, reference, status: str, reason: str = "",
+          plant: PlantReport | None = None, plan_info: dict | None = None, tf_s: float | None = None,
+          wall_s: float = math.nan, d: float | None = None, **extra) -> RunSummary:
+    """The summary of a run of `spec`: t (N+1,) state times, x (N+1, 6) true states, applied (N, 4) the inputs
+    applied over [t_k, t_k+1), `reference` the trajectory tracked (or a PiecewiseReference); `extra` sets any
+    other key of KEYS (the runner's counts); d: the C-B distance of the metrics (default: the spec's plant's).
+    Keys not given are None."""
+    from tsr_msgs_py import metrics
+
+    out = RunSummary.fromkeys(KEYS)
+    t, x, applied = np.asarray(t, float), np.asarray(x, float).reshape(-1, 6), np.asarray(applied, float).reshape(-1, 4)
+    n = min(max(0, t.size - 1), applied.shape[0])
+    if t.size:
+        m = metrics.summary(t, x, applied[:n], spec.physical_d_m if d is None else float(d), reference)
+        out.update({k: m.get(k) for k in _METRIC_KEYS})
+    out["steps"] = n
+    out.update(_tether(plant))
+    out.update(status=status, reason=reason, diverged="", runner=runner, approach=spec.approach,
+               scenario=spec.scenario, deviation=bool(spec.deviation), plan_model=str((plan_info or {}).get(
+                   "model", spec.plan_model)), plant_model=spec.plant_model, controller=spec.controller,
+               gain_schedule=spec.schedule, rate_hz=float(spec.rate_hz), plant_param=dict(spec.plant_values()),
+               plan=dict(plan_info or {}), tf_s=tf_s, spec=spec.to_dict(), wall_s=wall_s)
+    sim = float(t[-1] - t[0]) if t.size else 0.0
+    out["real_time_factor"] = sim / wall_s if wall_s and wall_s > 0 else None
+    out["steps_per_s"] = n / wall_s if wall_s and wall_s > 0 else None
+    unknown = sorted(set(extra) - set(KEYS))
+    if unknown:
+        raise KeyError(f"not summary keys: {unknown}")
+    out.update(extra)
+    return out
+
+
+class PiecewiseReference:
+    """The reference the controller tracked under periodic replanning: at time t the version with the latest
+    start <= t (trajectory interface of tsr_msgs_py.metrics: sample(t), t, x, u on absolute time, start_time 0)."""
+
+    start_time = 0.0
+
+    def __init__(self, versions: dict):
+        self.starts = sorted(versions)
+        self.trajs = [versions[s] for s in self.starts]
+        ts, xs, us = [], [], []
+        for i, tr in enumerate(self.trajs):
+            t_abs = tr.t + tr.start_time
+            keep = np.ones(t_abs.size, bool) if i + 1 == len(self.trajs) else t_abs < self.starts[i + 1] * 1e-9
+            ts.append(t_abs[keep])
+            xs.append(tr.x[keep])
+            us.append(tr.u[keep])
+        self.t, self.x, self.u = np.concatenate(ts), np.concatenate(xs), np.concatenate(us)
+
+    def sample(self, t: float):
+        i = max(0, bisect.bisect_right(self.starts, int(round(t * 1e9))) - 1)
+        tr = self.trajs[i]
+        return tr.sample(t - tr.start_time)
+
+
+def reference_of(versions: dict, trajectory):
+    """The trajectory, or the piecewise reference of several versions (start stamp [ns] -> trajectory)."""
+    return trajectory if len(versions) <= 1 else PiecewiseReference(versions)
