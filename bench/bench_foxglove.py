@@ -228,7 +228,7 @@ def bridge_in_process(n=20_000, burst=50):
 
 
 def _sil_has_foxglove_option():
-    from tsr_controller import sil
+    from tsr_sil import sil
 
     return "--foxglove" in sil.build_parser().format_help()
 

@@ -26,7 +26,7 @@ os.environ.setdefault("ROS_LOG_DIR", os.path.join(tempfile.gettempdir(), "tsr_be
 
 def one_run(mode, plan, tmp):
     """In this process: one tsr-sil run in `mode`; prints its summary line."""
-    from tsr_controller import sil
+    from tsr_sil import sil
 
     argv = ["--deviation", "--json", "--quiet", "--plan", plan]
     client = None

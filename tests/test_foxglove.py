@@ -359,7 +359,7 @@ def test_a_sil_run_served_by_the_bridge_executable(ros_context, reference_plan):
     import select
     import signal
 
-    sil_argv = [sys.executable, "-m", "tsr_controller.sil", "--plan", str(reference_plan), "--quiet", "--json"]
+    sil_argv = [sys.executable, "-m", "tsr_sil.sil", "--plan", str(reference_plan), "--quiet", "--json"]
     unwatched = subprocess.run(sil_argv, capture_output=True, text=True, timeout=600)
     assert unwatched.returncode == 0, unwatched.stderr[-2000:]
 

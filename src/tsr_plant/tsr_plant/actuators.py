@@ -1,7 +1,7 @@
 """Actuator errors and faults between the command the plant accepts and the input its dynamics see.
 
 Per control period, in this order (what `plant_node` does once the integrator wires it, and what
-`tsr_controller.core_loop` does):
+`tsr_sil.core_loop` does):
   1. command drop: with probability `command_drop_probability` the period's command is lost and the
      plant holds the last one it accepted (seeded, one draw per command, in time order);
   2. deploy acceleration: l_ddot0 -> deploy_accel_scale * l_ddot0 + deploy_accel_bias_mps2;
