@@ -87,7 +87,7 @@ def test_plant_node_starts_publishes_and_stops_on_sigint(ros_context):
     exe = ros2_run_path("tsr_plant", "plant_node")
     share = Path(os.environ["AMENT_PREFIX_PATH"].split(os.pathsep)[0]) / "share/tsr_plant/config/plant.yaml"
     proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(share), "-p", "lockstep_timeout_s:=0.01",
-                             "-p", "end_time_s:=1000.0"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             "-p", "lockstep_timeout_action:=hold", "-p", "end_time_s:=1000.0"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, cwd="/")
     node = rclpy.create_node("probe", context=ros_context)
     got = []

@@ -89,9 +89,11 @@ def test_bad_commands_are_rejected_reported_and_the_last_valid_one_held(ros_cont
             msg.effort = [0.0, 0.0]  # wrong length
         return msg
 
-    # a rejected command is not answered again: the plant steps on the timeout, holding the last valid one
+    # a rejected command is not answered again: with the hold fault the plant steps on the timeout, holding the
+    # last valid one
     plant, ex, log, _ = make_graph(ros_context, controller, [Parameter("end_time_s", value=3.0),
-                                                             Parameter("lockstep_timeout_s", value=2.0)])
+                                                             Parameter("lockstep_timeout_s", value=2.0),
+                                                             Parameter("lockstep_timeout_action", value="hold")])
     plant.start()
 
     def warns():
@@ -105,9 +107,10 @@ def test_bad_commands_are_rejected_reported_and_the_last_valid_one_held(ros_cont
     ex.shutdown()
 
 
-def test_missing_commands_time_out_and_hold(ros_context):
+def test_hold_fault_missing_commands_time_out_and_hold(ros_context):
     plant, ex, log, _ = make_graph(ros_context, lambda s: None, [Parameter("end_time_s", value=0.5),
-                                                                  Parameter("lockstep_timeout_s", value=0.02)])
+                                                                  Parameter("lockstep_timeout_s", value=0.02),
+                                                                  Parameter("lockstep_timeout_action", value="hold")])
     plant.start()
     assert spin_until(ex, lambda: plant.done)
     assert plant.timeouts == 5

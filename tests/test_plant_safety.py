@@ -7,12 +7,13 @@ from test_plant_node import make_graph
 from tsr_msgs_py.views import Command, diagnostic_values
 
 
-def test_a_silent_controller_gets_the_last_command_held_once_then_thrusters_off(ros_context):
+def test_hold_fault_a_silent_controller_gets_the_last_command_held_once_then_thrusters_off(ros_context):
     def controller(state):  # answers the first 5 states with thrust, then dies
         return Command(state.t, [0.0, 0.1, 0.1, 0.1]).to_msg() if state.t < 0.45 else None
 
     plant, ex, log, _ = make_graph(ros_context, controller, [Parameter("end_time_s", value=1.5),
                                                              Parameter("lockstep_timeout_s", value=0.05),
+                                                             Parameter("lockstep_timeout_action", value="hold"),
                                                              Parameter("hold_command_periods", value=1)])
     plant.start()
     assert spin_until(ex, lambda: plant.done, 60)

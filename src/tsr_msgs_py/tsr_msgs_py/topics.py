@@ -16,7 +16,11 @@ PLAN_SERVICE = "/tsr/planner/plan"  # std_srvs/Trigger: plan from the scenario's
 REPLAN_SERVICE = "/tsr/planner/replan"  # std_srvs/Trigger: replan from the latest state, warm-started
 PLANT_START_SERVICE = "/tsr/plant/start"  # std_srvs/Trigger: start stepping (when autostart is false)
 
-# Lockstep streams and /clock: reliable, volatile, a deep keep-last history on the publisher.
+# Lockstep streams and /clock: reliable, a deep keep-last history on the publisher.
+# State and command are transient-local: discovery is per pair of processes, so under load the plant's state
+# writer (or the controller's command writer) may match its reader only after the first sample was written;
+# a volatile writer then never delivers it and the lockstep waits forever (it used to time out and step on a
+# held command, a result that depended on the load). Transient-local delivers that history once matched.
 # A reliable writer drops a sample a slow reader has not acknowledged once `depth` newer ones are written, so the
 # depth is how far any reader (the recorder above all) may fall behind without loss: with the old depth 10 a
 # standalone recorder stopped for 1 s lost ~1,500 states. 5000 is Fast DDS's default max_samples, which also
@@ -27,7 +31,7 @@ PLANT_START_SERVICE = "/tsr/plant/start"  # std_srvs/Trigger: start stepping (wh
 # nothing (samples are allocated as needed). Loss beyond it is still detected: see recorder_stats.
 LOCKSTEP_DEPTH = 5000
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 COMMAND_QOS = STATE_QOS
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)

@@ -10,8 +10,9 @@
     integrator: rk4               # rk4 | cvodes
     timing_mode: lockstep         # lockstep | free
     real_time_factor: 1.0         # free mode; 0 = as fast as possible
-    hold_command_periods: 10       # lockstep: hold the last valid command this many missed periods, then thrusters off
-    lockstep_timeout_s: 1.0
+    hold_command_periods: 10       # lockstep, action hold: hold the last valid command this many missed periods, then thrusters off
+    lockstep_timeout_s: 60.0       # lockstep: wall time without the awaited command before the timeout action
+    lockstep_timeout_action: fail  # fail: the run ends "stalled" with the reason | hold: fault injection (load-dependent)
     end_time_s: 300.0
     autostart: true
     initial_length_m: 1.0

@@ -11,6 +11,8 @@ from .beads import BeadsTether, TetherConfig
 from .integrator import INTEGRATORS, Stepper, tether_force_evaluator
 
 TIMING_MODES = ("lockstep", "free")
+# lockstep without the awaited command for lockstep_timeout_s: fail the run, or (fault injection) hold the last one
+LOCKSTEP_TIMEOUT_ACTIONS = ("fail", "hold")
 # straight-tether design models, plus the lumped-mass truth plant (tsr_plant.beads, docs/truth_plant.md)
 PLANT_VARIANTS = model.VARIANTS + ("beads",)
 
@@ -29,7 +31,8 @@ class PlantConfig:
     end_time_s: float = 300.0  # 0: run until stopped
     timing_mode: str = "lockstep"
     real_time_factor: float = 1.0  # free mode; 0: as fast as possible
-    lockstep_timeout_s: float = 1.0  # wall time to wait for a command before holding the last one
+    lockstep_timeout_s: float = 60.0  # wall time without the awaited command before the timeout action
+    lockstep_timeout_action: str = "fail"  # fail: the run ends "stalled"; hold: step with the held command
     tether: TetherConfig = dataclasses.field(default_factory=TetherConfig)  # variant "beads" only
 
     def __post_init__(self):
@@ -41,6 +44,9 @@ class PlantConfig:
             raise model.ModelError(f"integrator {self.integrator!r} not in {INTEGRATORS}")
         if self.timing_mode not in TIMING_MODES:
             raise model.ModelError(f"timing_mode {self.timing_mode!r} not in {TIMING_MODES}")
+        if self.lockstep_timeout_action not in LOCKSTEP_TIMEOUT_ACTIONS:
+            raise model.ModelError(f"lockstep_timeout_action {self.lockstep_timeout_action!r} not in "
+                                   f"{LOCKSTEP_TIMEOUT_ACTIONS}")
         checks = [
             (self.control_period_s > 0 and math.isfinite(self.control_period_s), "control_period_s must be > 0"),
             (int(self.substeps) >= 1, "substeps must be >= 1"),

@@ -20,7 +20,7 @@ from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, V
 from . import actuators, model, scenario
 from .beads import TetherConfig
 from .integrator import INTEGRATORS
-from .plant_core import PLANT_VARIANTS, TIMING_MODES, Plant, PlantConfig
+from .plant_core import LOCKSTEP_TIMEOUT_ACTIONS, PLANT_VARIANTS, TIMING_MODES, Plant, PlantConfig
 from .physical_params import PHYSICAL_PARAMS, model_params
 from .sensors import MAX_LATENCY_PERIODS, Sensor, SensorConfig
 
@@ -35,11 +35,14 @@ PARAMS = [
     ParamSpec("timing_mode", "lockstep", "lockstep: step when the command for the current time arrives; "
               "free: step on a wall timer", choices=TIMING_MODES),
     ParamSpec("real_time_factor", 1.0, "free mode speed: simulated s per wall s; 0 = as fast as possible", (0.0, 1e6)),
-    ParamSpec("hold_command_periods", 10, "lockstep: periods the last valid command is held when none (or only "
-              "rejected ones) arrives; "
+    ParamSpec("hold_command_periods", 10, "lockstep, action hold: periods the last valid command is held when none "
+              "(or only rejected ones) arrives; "
               "after that the thrusters are switched off and the deploy acceleration is 0", (0, 1000000)),
-    ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command, then hold the last one [s]",
-              (1e-3, 3600.0)),
+    ParamSpec("lockstep_timeout_s", 60.0, "lockstep: wall time without the awaited command before "
+              "lockstep_timeout_action is taken [s]", (1e-3, 86400.0)),
+    ParamSpec("lockstep_timeout_action", "fail", "lockstep: fail (the run ends 'stalled' with the reason; the "
+              "default: the plant never advances without its command) or hold (fault injection: step with the "
+              "held command; the result then depends on the machine's load)", choices=LOCKSTEP_TIMEOUT_ACTIONS),
     ParamSpec("end_time_s", 300.0, "simulated end time; 0 = run until stopped [s]", (0.0, 1e7)),
     ParamSpec("autostart", True, "start stepping at once; if false, wait for the start service"),
     ParamSpec("initial_length_m", scenario.INITIAL_LENGTH_M, "initial deployed length l [m]", (1e-3, 1e6)),
@@ -82,6 +85,10 @@ PARAMS += [
 PARAMS += [*actuators.PARAMS, *actuators.INITIAL_RATE_PARAMS]
 
 
+# what may change while the plant runs (the watchdog reads the timeout at every tick)
+RUNTIME_PARAMS = ("publish_visualization", "visualization_period_s", "diagnostics_period_s", "lockstep_timeout_s")
+
+
 def tether_config_from_values(v: dict) -> TetherConfig:
     return TetherConfig(EA_N=v["tether_EA_N"], alpha_s=v["tether_damping_s"], n_beads=v["n_beads"],
                         reference_length_m=v["tether_reference_length_m"], substeps=v["tether_substeps"])
@@ -110,6 +117,7 @@ def config_from_values(v: dict) -> PlantConfig:
                        substeps=int(v["substeps"]), integrator=v["integrator"], limits=limits,
                        initial_state=tuple(x0), end_time_s=v["end_time_s"], timing_mode=v["timing_mode"],
                        real_time_factor=v["real_time_factor"], lockstep_timeout_s=v["lockstep_timeout_s"],
+                       lockstep_timeout_action=v["lockstep_timeout_action"],
                        tether=tether_config_from_values(v))
 
 
@@ -178,6 +186,8 @@ class PlantNode(Node):
         self.done = False
         self._last_diag_ns = -1
         self._last_publish_wall = 0.0
+        self._wait_ticks = 0  # watchdog ticks since the last state was published
+        self._watchdog_period_s = 0.05
         self._timer = None
         self._publish_status(DIAG_OK, "waiting for start" if not self._values["autostart"] else "running")
         if self._values["autostart"]:
@@ -193,12 +203,9 @@ class PlantNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         if self.done:
             return SetParametersResult(successful=False, reason="the run has finished; start a new plant node")
-        if self.running and any(p.name not in ("publish_visualization", "visualization_period_s", "diagnostics_period_s",
-                                               "lockstep_timeout_s")
-                                for p in params):
+        if self.running and any(p.name not in RUNTIME_PARAMS for p in params):
             return SetParametersResult(successful=False,
-                                       reason="only publish_visualization, diagnostics_period_s and "
-                                              "lockstep_timeout_s can change while running")
+                                       reason=f"only {', '.join(RUNTIME_PARAMS)} can change while running")
         self._values = proposed
         self.config = config_from_values(proposed)
         if not self.running:
@@ -215,7 +222,7 @@ class PlantNode(Node):
         self.running = True
         cfg = self.config
         if cfg.timing_mode == "lockstep":
-            period = min(cfg.lockstep_timeout_s / 4, 0.05)
+            period = self._watchdog_period_s = min(cfg.lockstep_timeout_s / 4, 0.05)
             self._timer = self.create_timer(period, self._lockstep_watchdog, clock=self._steady)
         else:
             rtf = cfg.real_time_factor
@@ -263,20 +270,37 @@ class PlantNode(Node):
 
     # --- stepping -------------------------------------------------------------------------------
     def _lockstep_watchdog(self) -> None:
+        """Steady-clock tick while the plant waits for the command for t_k. The wait counts as over only when
+        both the wall time and the ticks seen since the last state reach lockstep_timeout_s: a process that was
+        stopped (SIGSTOP, no ticks) does not count its pause as the controller's silence."""
         if self.done:
             return
-        if time.monotonic() - self._last_publish_wall > self.config.lockstep_timeout_s:
-            self.timeouts += 1
-            self.missed_commands += 1
-            reason = f"no command for t={self.plant.t:.3f} s within {self.config.lockstep_timeout_s} s"
-            if self.missed_commands > self._values["hold_command_periods"]:
-                # the controller is gone: thrusters off, the deployer keeps its rate (no acceleration)
-                self.u_hold = np.zeros(4)
-                reason += f" ({self.missed_commands} in a row): no controller, thrusters off"
+        self._wait_ticks += 1
+        timeout = self.config.lockstep_timeout_s
+        if (self._wait_ticks * self._watchdog_period_s < timeout
+                or time.monotonic() - self._last_publish_wall <= timeout):
+            return
+        self._wait_ticks = 0
+        self.timeouts += 1
+        self.missed_commands += 1
+        reason = f"no command for t={self.plant.t:.3f} s within {timeout:g} s"
+        if self.config.lockstep_timeout_action == "fail":
+            # the plant never advances without its command: the run ends here, with the reason
+            self.done = True
             self.last_error = reason
-            self.get_logger().warning(f"{reason}; applying {self.u_hold.tolist()}")
-            self._publish_diagnostics(DIAG_WARN, reason)
-            self._step()
+            self.get_logger().error(f"stalled: {reason}")
+            self._publish_diagnostics(DIAG_ERROR, f"stalled: {reason}")
+            self._publish_status(DIAG_ERROR, f"stalled: {reason}")
+            return
+        # action hold (fault injection): step with the held command
+        if self.missed_commands > self._values["hold_command_periods"]:
+            # the controller is gone: thrusters off, the deployer keeps its rate (no acceleration)
+            self.u_hold = np.zeros(4)
+            reason += f" ({self.missed_commands} in a row): no controller, thrusters off"
+        self.last_error = reason
+        self.get_logger().warning(f"{reason}; applying {self.u_hold.tolist()}")
+        self._publish_diagnostics(DIAG_WARN, reason)
+        self._step()
 
     def _free_tick(self) -> None:
         if not self.done:
@@ -337,6 +361,7 @@ class PlantNode(Node):
             self._publish_diagnostics(DIAG_OK if not self.last_error else DIAG_WARN,
                                       self.last_error or "running")
         self._last_publish_wall = time.monotonic()
+        self._wait_ticks = 0
 
     def _publish_visualization(self, t: float, x: np.ndarray) -> None:
         from geometry_msgs.msg import Point

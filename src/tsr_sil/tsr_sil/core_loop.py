@@ -412,7 +412,10 @@ def config_from_sil_args(args) -> tuple[LoopConfig, PlanSpec]:
     from . import sil
 
     plant = sil.plant_values(args, 1e6)
-    for k in ("end_time_s", "autostart", "lockstep_timeout_s"):
+    if plant.get("lockstep_timeout_action", "fail") != "fail":
+        raise ValueError("--hold-command-after: the core loop never waits for a command (no wall-clock timeout to "
+                         "inject); fly it with the ROS runner")
+    for k in ("end_time_s", "autostart", "lockstep_timeout_s", "lockstep_timeout_action"):
         plant.pop(k, None)
     import yaml
     for item in getattr(args, "plant_param", None) or []:  # tsr-sil --plant-param NAME=VALUE (YAML values)

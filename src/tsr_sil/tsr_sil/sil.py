@@ -40,11 +40,19 @@ REPLAN_PERIOD_RANGE_S = (0.0, 5000.0)  # 0: no replanning
 REPLAN_MIN_HORIZON_RANGE_S = (1.0, 5000.0)
 REPLAN_WAIT_RANGE_S = (0.1, 3600.0)
 GRAPH_CHECK_S = 1.0  # wall time spent looking for a TSR graph already running on the domain
-END_GRACE_S = 3.0  # after the plant finished: wall time to wait for samples still in flight
+# after the plant ended: spinning time without a new sample after which missing samples fail the run
+STREAM_IDLE_S = 30.0
+# lockstep: wall time the plant waits for the awaited command before the run fails as stalled (generous: a
+# loaded machine delays answers by seconds, never by this; a replan wait adds to it)
+STALL_TIMEOUT_S = 120.0
 
 
 class UsageError(ValueError):
     """A command-line input is not acceptable; the message names it and says why."""
+
+
+class IncompleteRun(RuntimeError):
+    """The plant ended but the runner did not receive every sample: no summary is computed."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -98,7 +106,49 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replan-wait", type=float, default=60.0, metavar="S",
                    help="wall time the controller defers its answer at a version's start waiting for it, then "
                         "keeps the current one (late replan)")
+    add_lockstep_options(p)
     return p
+
+
+# --- lockstep fault injection and the capture verdict (a block of its own) ------------------------------
+CAPTURE_TOLERANCE_M = 0.5  # the campaign's default: C within this of the capture point at t_f is a capture
+HOLD_AFTER_RANGE_S = (1e-3, 3600.0)
+
+
+def add_lockstep_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("lockstep and capture")
+    g.add_argument("--hold-command-after", type=float, default=None, metavar="S",
+                   help="fault injection: when no command arrives within S s of wall time the plant steps with the "
+                        "last one held (then thrusters off) instead of failing the run; the result then depends on "
+                        "the machine's load. Off by default: the plant waits for every command and a wait over "
+                        f"{STALL_TIMEOUT_S:g} s fails the run as stalled")
+    g.add_argument("--capture-tolerance", type=float, default=CAPTURE_TOLERANCE_M, metavar="M",
+                   help="a completed run is captured when C ends within M of the capture point [m]")
+    g.add_argument("--require-capture", action="store_true",
+                   help="exit 3 when the run completed but did not capture")
+
+
+def validate_lockstep(args) -> None:
+    hold = getattr(args, "hold_command_after", None)
+    if hold is not None:
+        _in_range(hold, HOLD_AFTER_RANGE_S, "--hold-command-after", "s")
+    tol = getattr(args, "capture_tolerance", CAPTURE_TOLERANCE_M)
+    if not (math.isfinite(tol) and tol > 0):
+        raise UsageError(f"--capture-tolerance {tol:g} must be a finite number > 0 m")
+
+
+def lockstep_fault_values(args) -> dict:
+    """Plant parameters of --hold-command-after (empty when off: the plant fails a stalled run)."""
+    hold = getattr(args, "hold_command_after", None)
+    return {} if hold is None else {"lockstep_timeout_action": "hold", "lockstep_timeout_s": float(hold)}
+
+
+def capture_verdict(summary: dict, tolerance_m: float) -> dict:
+    """completed: the plant reached t_f with complete streams (not diverged); captured: and C within tolerance."""
+    completed = not summary.get("diverged")
+    err = summary.get("final_error_C_m")
+    captured = bool(completed and err is not None and math.isfinite(err) and err <= tolerance_m)
+    return {"completed": completed, "captured": captured, "capture_tolerance_m": float(tolerance_m)}
 
 
 def _in_range(value: float, bounds: tuple[float, float], option: str, unit: str) -> None:
@@ -158,6 +208,7 @@ def validate(args) -> None:
     _in_range(args.vis_period, (0.0, 1e6), "--vis-period", "s")
     _in_range(args.graph_check, (0.0, 600.0), "--graph-check", "s")
     _validate_replan(args)
+    validate_lockstep(args)
     if args.beads is not None and not 1 <= args.beads <= 200:
         raise UsageError(f"--beads {args.beads} is outside [1, 200]")
     everyone = parse_assignments(args.param, "--param")
@@ -250,9 +301,11 @@ def plant_values(args, tf: float) -> dict:
     values = {"model_variant": args.plant_model, "control_period_s": 1.0 / args.rate,
               "apply_deviation": args.deviation, "deviation_length_m": float(args.deviation_length),
               "deviation_angle_deg": float(args.deviation_angle), "end_time_s": tf, "autostart": False,
-              "lockstep_timeout_s": 2.0, "visualization_period_s": float(getattr(args, "vis_period", 0.0))}
+              "lockstep_timeout_s": STALL_TIMEOUT_S,
+              "visualization_period_s": float(getattr(args, "vis_period", 0.0))}
     if replanning(args):  # the plant must outwait the controller's deferred answer at a version's start
-        values["lockstep_timeout_s"] = max(2.0, float(args.replan_wait) + 5.0)
+        values["lockstep_timeout_s"] = max(STALL_TIMEOUT_S, float(args.replan_wait) + 5.0)
+    values.update(lockstep_fault_values(args))
     values.update(getattr(args, "plant_overrides", {}))
     return values
 
@@ -472,8 +525,10 @@ def run(args) -> dict:
         recorded = recorder.recorded_topics if recorder is not None else []
         state_subs = 2 + (topics.STATE in recorded)  # controller, monitor, recorder
         command_subs = 1 + (topics.COMMAND in recorded)  # plant, recorder
+        truth_subs = (mon.truth is not None) + (topics.TRUTH_STATE in recorded)  # the plant publishes it on demand
         loop.until(lambda: runner.count_subscribers(topics.STATE) >= state_subs
-                   and runner.count_subscribers(topics.COMMAND) >= command_subs, 30, "subscribers")
+                   and runner.count_subscribers(topics.COMMAND) >= command_subs
+                   and runner.count_subscribers(topics.TRUTH_STATE) >= truth_subs, 30, "subscribers")
         _progress(f"closed loop to t_f = {tf:.1f} s at {args.rate:g} Hz ({args.plant_model} plant, "
                   f"{args.controller} control)", quiet)
         if loop_executor is not None:
@@ -489,12 +544,6 @@ def run(args) -> dict:
         if not ok:
             raise RuntimeError(f"plant did not start: {message}")
         wall = _fly(loop, mon, tf, args, t1, quiet)
-        # the input applied over the last period arrives after the last state
-        last_k = mon.states.last_k
-        try:
-            loop.until(lambda: mon.applied.missing(last_k - 1) == 0, END_GRACE_S, "the last applied command")
-        except TimeoutError:
-            pass  # reported as missing in the summary
         d = float(args.plant_overrides.get("d", model.Params().d))
         out = summarize(mon, d, wall, args, args.plant_model)
         out.update(_run_info(args, mon, wall))
@@ -582,22 +631,31 @@ def _deviation_from_plan(mon: Monitor) -> dict:
 
 
 def _fly(loop: Loop, mon: Monitor, tf: float, args, t1: float, quiet: bool) -> float:
-    """Spin until the plant finished and every state up to t_f arrived (or the grace after the end ran out)."""
-    last_k = int(round(tf * args.rate))
-    last_report = t1
+    """Spin until the plant ended and every state (and applied command) up to its end arrived. No fixed grace:
+    after the end the runner waits as long as samples keep arriving, and fails the run (IncompleteRun, with the
+    counts) only after STREAM_IDLE_S of spinning without one. A plant that stalled fails the run with its reason."""
     deadline = t1 + args.timeout
-    finished_at = None
+    last_report = t1
+    idle_s, received = 0.0, -1
     while True:
+        before = time.monotonic()
         loop.once()
         now = time.monotonic()
-        if mon.diverged:
-            break
+        if mon.stalled:
+            raise RuntimeError(f"plant {mon.stalled}")
         if mon.finished:
-            if mon.states.missing(last_k) == 0:
+            missing = mon.streams_missing(mon.end_k())
+            if not any(missing.values()):
                 break
-            finished_at = finished_at or now
-            if now - finished_at > END_GRACE_S:
-                break  # samples lost on the way: counted in the summary, not waited for
+            if mon.received() != received:
+                received, idle_s = mon.received(), 0.0
+            else:
+                # spin time without a new sample; a pause of this process (SIGSTOP) counts one spin at most
+                idle_s += min(now - before, 0.25)
+                if idle_s > STREAM_IDLE_S:
+                    raise IncompleteRun(f"the plant ended at t = {mon.end_k() * mon.period_ns * 1e-9:.1f} s but "
+                                        f"{_missing_text(missing)} did not arrive ({STREAM_IDLE_S:g} s of spinning "
+                                        "without a new sample): no summary from incomplete streams")
         if now > deadline:
             raise TimeoutError(f"closed loop did not finish within {args.timeout:g} s "
                                f"(last state at t = {mon.latest_state_time():.1f} s of {tf:.1f} s)")
@@ -605,6 +663,10 @@ def _fly(loop: Loop, mon: Monitor, tf: float, args, t1: float, quiet: bool) -> f
             last_report = now
             _progress(f"t = {mon.latest_state_time():7.1f} / {tf:.1f} s", quiet)
     return time.monotonic() - t1
+
+
+def _missing_text(missing: dict) -> str:
+    return ", ".join(f"{n} {name.replace('_', ' ')}" for name, n in missing.items() if n)
 
 
 def _run_info(args, mon: Monitor, wall_s: float) -> dict:
@@ -629,7 +691,10 @@ def _run_info(args, mon: Monitor, wall_s: float) -> dict:
 
 def format_summary(s: dict) -> str:
     f = s["fuel"]
+    verdict = ("captured" if s.get("captured") else "NOT captured") + \
+        f" (C within {s.get('capture_tolerance_m', CAPTURE_TOLERANCE_M):g} m of the capture point at t_f)"
     lines = [
+        f"run {s.get('status', '?')}: {verdict}",
         f"plan: {s['plan_model']} model, t_f = {s['tf_s']:.1f} s; plant: {s['plant_model']}; "
         f"controller: {s['controller']} ({s['gain_schedule']} gains); deviation: {s['deviation']}",
         f"final error to capture point: C {s['final_error_C_m'] * 1e3:.1f} mm, B {s['final_error_B_m']:.3f} m",
@@ -695,10 +760,14 @@ def main(argv=None) -> int:
             return 2
         except (RuntimeError, TimeoutError, ChildDied) as exc:
             return _fail(args, str(exc), 1)
-        summary["status"] = "diverged" if summary.get("diverged") else "success"
+        summary.update(capture_verdict(summary, args.capture_tolerance))
+        summary["status"] = ("diverged" if summary.get("diverged") else "success" if summary["captured"]
+                             else "missed")
         summary = json_safe(summary)
         print(json.dumps(summary, allow_nan=False) if args.json else format_summary(summary))
-        return 0 if summary["status"] == "success" else 1
+        if summary["status"] == "diverged":
+            return 1
+        return 3 if summary["status"] == "missed" and args.require_capture else 0
     except (KeyboardInterrupt, Interrupted):
         print("tsr-sil: interrupted; the bag (if any) is finalized", file=sys.stderr)
         return 130

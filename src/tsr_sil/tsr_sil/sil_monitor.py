@@ -14,6 +14,10 @@ from tsr_msgs_py.metrics import json_safe  # noqa: F401  (strict JSON of the sum
 GRID_TOLERANCE_NS = 1000
 
 
+class IncompleteStreams(RuntimeError):
+    """The monitor lacks samples of the run: a summary would describe part of it."""
+
+
 class StampedStream:
     """First valid sample per period index k of one lockstep stream, with the counts of what was ignored."""
 
@@ -172,7 +176,7 @@ class Monitor:
     def _ended(self) -> bool:
         from tsr_msgs_py.views import diagnostic_values
         for s in self.plant_status:
-            if s.message.startswith("diverged"):
+            if s.message.startswith(("diverged", "stalled")):
                 return True
             if s.message.startswith("finished"):
                 if self.end_time_s is None:
@@ -186,16 +190,43 @@ class Monitor:
         return False
 
     def final_plant_values(self) -> dict:
-        """Values of the plant's terminal status (finished / diverged), or {}."""
+        """Values of the plant's terminal status (finished / diverged / stalled), or {}."""
         from tsr_msgs_py.views import diagnostic_values
         for status in reversed(self.plant_status):
-            if status.message.startswith(("finished", "diverged")):
+            if status.message.startswith(("finished", "diverged", "stalled")):
                 return diagnostic_values(status)
         return {}
 
     @property
     def diverged(self) -> str:
         return next((s.message for s in self.plant_status if s.message.startswith("diverged")), "")
+
+    @property
+    def stalled(self) -> str:
+        """The plant's "stalled: ..." status (no command within its lockstep timeout: the run failed), or ""."""
+        return next((s.message for s in self.plant_status if s.message.startswith("stalled")), "")
+
+    def end_k(self) -> int:
+        """Period index of the plant's last state (from its terminal status), or -1 before it ended."""
+        if not self.finished:
+            return -1
+        try:
+            t_end = float(self.final_plant_values().get("sim_time_s", "nan"))
+        except ValueError:
+            return -1
+        return int(round(t_end * 1e9 / self.period_ns)) if np.isfinite(t_end) else -1
+
+    def streams_missing(self, end_k: int) -> dict[str, int]:
+        """Samples still missing for a complete run ending at period end_k: states (and true states when
+        recorded) 0..end_k, applied commands 0..end_k-1. All zero: the summary may be computed."""
+        out = {"states": self.states.missing(end_k), "applied": self.applied.missing(end_k - 1)}
+        if self.truth is not None:
+            out["true_states"] = self.truth.missing(end_k)
+        return out
+
+    def received(self) -> int:
+        """Lockstep samples received so far (progress while waiting for the end of the streams)."""
+        return len(self.states) + len(self.applied) + (len(self.truth) if self.truth is not None else 0)
 
     def latest_state_time(self) -> float:
         return self.states.last_k * self.period_ns * 1e-9 if self.states.last_k >= 0 else 0.0
@@ -215,6 +246,10 @@ def summarize(mon: Monitor, d: float, wall_s: float, args, plant_variant: str) -
     from tsr_msgs_py import metrics
     from tsr_plant import model
 
+    end_k = mon.end_k()
+    missing = mon.streams_missing(end_k) if end_k >= 0 else {"plant end": 1}
+    if any(missing.values()):  # never a summary of part of the run
+        raise IncompleteStreams(f"incomplete streams, no summary: missing {missing}")
     states, applied = mon.aligned()
     n = min(len(states) - 1, len(applied))
     reference = mon.trajectory if len(mon.versions) <= 1 else PiecewiseReference(mon.versions)
