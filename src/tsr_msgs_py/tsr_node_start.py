@@ -10,7 +10,11 @@ import sys
 EXIT_STOPPED = 0  # a stop signal is a requested stop, also during start-up
 
 
+_STOPPED: list[int] = []  # stop signals received during the start-up
+
+
 def _interrupt(signum, frame):
+    _STOPPED.append(signum)
     raise KeyboardInterrupt
 
 
@@ -24,6 +28,12 @@ def run(module: str, args=None) -> int:
         return launch(module, args)
     except KeyboardInterrupt:
         return EXIT_STOPPED
+    except Exception:
+        # a stop signal inside an extension's import comes out as that package's ImportError (numpy:
+        # "Error importing numpy ..."): it is still the requested stop, not a failure to report
+        if _STOPPED:
+            return EXIT_STOPPED
+        raise
 
 
 def plant_node() -> int:

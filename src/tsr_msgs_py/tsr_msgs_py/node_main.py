@@ -244,5 +244,11 @@ def launch(module: str, args: list[str] | None = None) -> int:
         return main()
     except KeyboardInterrupt:
         return EXIT_STOPPED
+    except Exception:
+        # a stop signal inside an extension's import surfaces as that package's ImportError (numpy: "Error
+        # importing numpy ..."): still the requested stop, not a failure to report
+        if _stop["received"] and _stop["phase"] == "starting":
+            return EXIT_STOPPED
+        raise
     finally:
         _restore(previous)

@@ -227,6 +227,11 @@ def validate(args) -> None:
             raise UsageError(f"--plan {args.plan}: not a readable trajectory ({exc})") from None
     if args.bag is not None:
         _check_writable(args.bag, "--bag")
+        from tsr_msgs_py import cli_checks
+        try:  # a real write probe: permission bits say nothing under /proc or on a read-only mount
+            cli_checks.check_out_file(args.bag, "--bag")
+        except cli_checks.UsageError as exc:
+            raise UsageError(str(exc)) from None
 
 
 def _validate_replan(args) -> None:
@@ -457,8 +462,11 @@ def run(args) -> dict:
         mon = Monitor(runner, 1.0 / args.rate, truth=any(k.startswith("sensor_") for k in args.plant_overrides))
         if args.bag:
             from tsr_msgs_py.recorder_node import BagRecorder
-            args.bag.parent.mkdir(parents=True, exist_ok=True)
-            recorder = BagRecorder("tsr_bag_recorder", str(args.bag), topics=args.bag_topics)
+            try:
+                args.bag.parent.mkdir(parents=True, exist_ok=True)
+                recorder = BagRecorder("tsr_bag_recorder", str(args.bag), topics=args.bag_topics)
+            except OSError as exc:
+                raise UsageError(f"--bag {args.bag}: {exc.strerror or exc}") from None
             executor.add_node(recorder)
             nodes.append(recorder)
         ctrl_values = controller_overrides(args.controller, args.schedule, args.rate)

@@ -44,22 +44,42 @@ def executable(package: str, name: str) -> str:
 
 
 class Children:
-    """The node processes of one run, by name."""
+    """The node processes of one run, by name. quiet: a child's stderr goes to a temporary file (not the
+    terminal), whose last line is quoted when the child ends early (its one-line refusal)."""
 
     def __init__(self):
         self.procs: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, object] = {}  # name -> temporary file holding the child's stderr (quiet)
 
     def start(self, name: str, argv: list[str], quiet: bool) -> None:
         shim = [sys.executable, "-S", "-c", _SHIM, str(os.getpid())]
-        self.procs[name] = subprocess.Popen([*shim, *argv], stdout=subprocess.DEVNULL,
-                                            stderr=subprocess.DEVNULL if quiet else None)
+        stderr = None
+        if quiet:
+            import tempfile
+            stderr = self.logs[name] = tempfile.TemporaryFile()  # unlinked: nothing left behind
+        self.procs[name] = subprocess.Popen([*shim, *argv], stdout=subprocess.DEVNULL, stderr=stderr)
+
+    def last_line(self, name: str, max_bytes: int = 4096) -> str:
+        """The last non-empty stderr line of a quiet child, or ""."""
+        f = self.logs.get(name)
+        if f is None:
+            return ""
+        try:
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - max_bytes))
+            lines = [line.strip() for line in f.read().decode(errors="replace").splitlines() if line.strip()]
+        except OSError:
+            return ""
+        return lines[-1] if lines else ""
 
     def check(self) -> None:
         """Raise ChildDied if any child has ended."""
         for name, proc in self.procs.items():
             code = proc.poll()
             if code is not None:
-                raise ChildDied(f"{name} (pid {proc.pid}) ended during the run: {exit_reason(code)}")
+                said = self.last_line(name)
+                raise ChildDied(f"{name} (pid {proc.pid}) ended during the run: {exit_reason(code)}"
+                                + (f" ({said})" if said else ""))
 
     def stop(self, timeout_s: float = 10.0) -> None:
         for proc in self.procs.values():
@@ -71,3 +91,6 @@ class Children:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(timeout=timeout_s)
+        for f in self.logs.values():
+            f.close()
+        self.logs.clear()
