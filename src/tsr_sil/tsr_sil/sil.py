@@ -349,6 +349,7 @@ class Loop:
 
     def __init__(self, executor, children: Children):
         self.executor, self.children = executor, children
+        self.extra_executors: list = []  # executors the loop spun before (nodes may still be on them)
 
     def once(self, timeout_s: float = 0.05) -> None:
         if _STOP:
@@ -546,6 +547,7 @@ def run(args) -> dict:
                 if n is not planner or replanning(args):
                     executor.remove_node(n)
                     loop_executor.add_node(n)
+            loop.extra_executors.append(loop.executor)
             loop.executor = loop_executor
         t1 = time.monotonic()
         ok, message = _call_trigger(loop, runner, topics.PLANT_START_SERVICE, 30)
@@ -567,13 +569,7 @@ def run(args) -> dict:
         return out
     finally:
         if recorder is not None:
-            from tsr_msgs_py.recorder_node import drain
-            try:
-                drain(loop.executor, recorder)
-            except Exception as exc:
-                _progress(f"bag drain stopped early: {exc!r}", quiet)
-            recorder.close()  # finalize the bag also after a signal or a failure
-            _progress(f"bag {args.bag} closed: {sum(recorder.counts().values())} messages", quiet)
+            _close_bag(loop, recorder, nodes, children, args, quiet)
         children.stop()
         executor.shutdown()
         if loop_executor is not None:
@@ -583,6 +579,35 @@ def run(args) -> dict:
         rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def _close_bag(loop: Loop, recorder, nodes: list, children: Children, args, quiet: bool) -> None:
+    """Finalize the bag, also after a signal or a failure: first stop the flight (the in-process nodes leave
+    the executors, the child processes are stopped), so that the drain takes only what is queued for the
+    recorder instead of flying on to t_f (it used to take 50-60 s after a Ctrl-C)."""
+    from tsr_msgs_py.recorder_node import drain
+
+    flight_over = [n for n in nodes if n is not recorder]
+    for ex in {id(e): e for e in (loop.executor, *loop.extra_executors)}.values():
+        for n in flight_over:
+            if n in ex.get_nodes():
+                ex.remove_node(n)
+    if _STOP:
+        children.stop()  # interrupted: the children would fly on while the recorder drains
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor()
+    try:
+        for e in (loop.executor, *loop.extra_executors):
+            if recorder in e.get_nodes():
+                e.remove_node(recorder)
+        ex.add_node(recorder)
+        drain(ex, recorder)
+    except Exception as exc:
+        _progress(f"bag drain stopped early: {exc!r}", quiet)
+    finally:
+        ex.shutdown()
+    recorder.close()
+    _progress(f"bag {args.bag} closed: {sum(recorder.counts().values())} messages", quiet)
 
 
 def replan_summary(mon: Monitor, args) -> dict:
