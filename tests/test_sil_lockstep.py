@@ -58,9 +58,15 @@ def _summary(out: str) -> dict:
 
 @pytest.fixture(scope="module")
 def unstopped_run(reference_plan):
-    e = dict(os.environ, ROS_DOMAIN_ID=str(66 + os.getpid() % 30), PYTHONUNBUFFERED="1")
-    res = subprocess.run([TSR_SIL, "--plan", str(reference_plan), "--deviation", "--json", "--quiet"], env=e,
-                         capture_output=True, text=True, timeout=600)
+    from conftest import acquire_domain
+
+    domain, lock = acquire_domain()
+    e = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    try:
+        res = subprocess.run([TSR_SIL, "--plan", str(reference_plan), "--deviation", "--json", "--quiet"], env=e,
+                             capture_output=True, text=True, timeout=600)
+    finally:
+        lock.close()
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     return json.loads(res.stdout)
 
@@ -149,3 +155,16 @@ def test_the_summary_refuses_incomplete_streams(ros_context):
     with pytest.raises(IncompleteStreams, match="'states': 1"):
         summarize(mon, 0.5, 1.0, None, "coupled")  # was: a summary of 10 of the 11 states
     node.destroy_node()
+
+
+def test_a_paused_controller_does_not_take_its_pause_for_a_silent_plant(ros_context):
+    from test_controller_node import make
+
+    ctrl, ex, io = make(ros_context, [Parameter("stale_timeout_s", value=2.0)])
+    ctrl.mode, ctrl.last_state_t, ctrl._last_state_wall = "tracking", 1.0, time.monotonic() - 1000.0
+    ctrl._check_stale()  # the first check after a 1000 s pause of this process
+    assert ctrl.mode == "tracking"
+    for _ in range(4):  # 2 s of checks without a state: stale
+        ctrl._check_stale()
+    assert ctrl.mode == "stale"
+    ex.shutdown()

@@ -19,7 +19,6 @@ from tsr_msgs_py.views import Trajectory
 
 BAG = Path(__file__).resolve().parents[1] / "bags" / "chapter_closed_loop.mcap"
 TSR_SIL = str(Path(sys.executable).with_name("tsr-sil"))
-_DOMAINS = iter([66 + (os.getpid() * 7 + i * 3) % 34 for i in range(200)])
 
 
 _STARTED: list = []  # every tsr-sil a test started: killed at teardown, so a failed test leaves nothing behind
@@ -27,9 +26,18 @@ _STARTED: list = []  # every tsr-sil a test started: killed at teardown, so a fa
 
 @pytest.fixture
 def env():
-    """A ROS domain of this test's own: nothing latched by another test is seen."""
-    e = dict(os.environ, ROS_DOMAIN_ID=str(next(_DOMAINS)), PYTHONUNBUFFERED="1")
+    """A ROS domain of this test's own (locked against every other test session, conftest.acquire_domain):
+    nothing latched by another test is seen, and no other session's run shares it."""
+    from conftest import acquire_domain
+
+    domain, lock = acquire_domain()
+    e = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
     yield e
+    _stop_started()
+    lock.close()
+
+
+def _stop_started():
     while _STARTED:
         proc = _STARTED.pop()
         if proc.poll() is None:

@@ -35,6 +35,8 @@ from tsr_planner import receding
 _S, _C = SCHEDULED_GAINS, CONSTANT_GAINS
 _MODE_TEXT = {"tracking": "tracking the trajectory",
               "holding_final": "trajectory ended: holding the final planned state"}
+STALE_CHECK_PERIOD_S = 0.5  # steady-clock period of the stale-state check [s]
+
 PARAMS = [
     ParamSpec("mode", "coordinated", "coordinated (decoupled attitude) or traditional (separate loops)",
               choices=MODES),
@@ -101,7 +103,8 @@ class ControllerNode(Node):
         self.create_subscription(JointState, topics.STATE, self._on_state, topics.STATE_QOS)
         self.create_subscription(JointTrajectory, topics.TRAJECTORY, self._on_trajectory, topics.TRAJECTORY_QOS)
         # staleness is judged in wall time: with use_sim_time a stopped /clock must not hide it
-        self.create_timer(0.5, self._check_stale, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(STALE_CHECK_PERIOD_S, self._check_stale, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._stale_ticks = 0  # checks since the last state: a paused process (no ticks) is not a silent plant
         self.trajectory: Trajectory | None = None
         self.mode = "starting"  # until the first state
         self.last_state_t: float | None = None
@@ -164,6 +167,7 @@ class ControllerNode(Node):
 
     def _on_state(self, msg) -> None:
         self._last_state_wall = time.monotonic()
+        self._stale_ticks = 0
         stamp = stamp_to_seconds(msg.header.stamp)
         if self.last_state_t is not None and stamp <= self.last_state_t:
             self._ignore_state(stamp)
@@ -222,7 +226,12 @@ class ControllerNode(Node):
             return  # deliberately not answering: waiting for a replanned version
         if self._last_state_wall is None or self.mode in ("stale", "waiting", "starting"):
             return
-        if time.monotonic() - self._last_state_wall > self._values["stale_timeout_s"]:
+        self._stale_ticks += 1
+        timeout = self._values["stale_timeout_s"]
+        # both the wall time and the checks seen reach the timeout: a stopped or starved process that resumes
+        # does not take its own pause for the plant's silence
+        if (time.monotonic() - self._last_state_wall > timeout
+                and self._stale_ticks * STALE_CHECK_PERIOD_S >= timeout):
             self._set_mode("stale", DIAG_WARN, f"no state for {self._values['stale_timeout_s']} s: safe command")
             self._publish(self.last_state_t or 0.0, self.safe_command())
 
