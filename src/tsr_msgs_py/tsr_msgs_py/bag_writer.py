@@ -153,6 +153,18 @@ class BagWriter:
             self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
             self._end_ns = log_time_ns if self._end_ns is None else max(self._end_ns, log_time_ns)
 
+    def flush_due(self) -> bool:
+        """Close the chunk in progress if it is older than chunk_interval_s (call it periodically: write()
+        checks only when a message comes, so a stream that went quiet would keep its last chunk in RAM).
+        Returns whether a chunk was closed."""
+        with self._lock:
+            if (self.closed or self._chunk_interval_s <= 0 or self._chunk_started is None
+                    or time.monotonic() - self._chunk_started < self._chunk_interval_s):
+                return False
+            self._writer.flush()
+            self._chunk_started = None
+            return True
+
     def set_metadata(self, name: str, values: Mapping[str, str]) -> None:
         """An extra MCAP metadata record written at close (after "rosbag2"); the last call per name wins."""
         if name == "rosbag2":

@@ -39,19 +39,27 @@ EXCLUDED_IN_ALL = ("/rosout", "/parameter_events")
 # drops its oldest samples and goes on, and the drop shows as a sequence / stamp gap (recorder_stats). The
 # publishers keep up to topics.LOCKSTEP_DEPTH unacknowledged samples for a recorder process that is stopped.
 RECORD_DEPTH = 5000
+# The standalone recorder (`tsr-bag record`) queues less: what it has received but not yet written is in RAM and
+# lost to a kill -9. Its loss on kill -9 is at most this many messages per topic (a backlog it has only when it
+# falls behind the publishers) plus the open chunk (BagWriter chunk_interval_s, 1 s of wall time, or chunk_size
+# bytes, whichever closes it first); docs/bags.md. A stall of the recorder up to this depth loses nothing.
+STANDALONE_QUEUE_DEPTH = 1000
 
 
-def _recording_qos(offered: QoSProfile) -> QoSProfile:
-    """Same reliability and durability as offered, keep-last RECORD_DEPTH history."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
-                      reliability=offered.reliability, durability=offered.durability)
+def _recording_qos(offered: QoSProfile, depth: int = RECORD_DEPTH) -> QoSProfile:
+    """Same reliability as offered, keep-last `depth` history; transient-local only for the latched topics
+    (depth 1): the lockstep streams are offered transient-local for the peers' sake, and a volatile reader
+    matches both their publishers and any volatile one (another tool's), and gets no replay of old history."""
+    latched = offered.durability == DurabilityPolicy.TRANSIENT_LOCAL and offered.depth <= 1
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=offered.reliability,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
-def _adapt_to_publishers(infos) -> QoSProfile:
+def _adapt_to_publishers(infos, depth: int = RECORD_DEPTH) -> QoSProfile:
     """Like rosbag2: reliable / transient_local only if every publisher offers it."""
     rel = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
     tl = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE if rel else ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if tl else DurabilityPolicy.VOLATILE)
 
@@ -68,8 +76,9 @@ class BagRecorder(Node):
 
     def __init__(self, node_name: str = "tsr_bag_recorder", path="tsr.mcap", topics: Iterable[str] | str | None = None,
                  compression: str = "zstd", chunk_size: int = DEFAULT_CHUNK_SIZE, discovery_period: float = 0.5,
-                 **node_kwargs):
+                 queue_depth: int = RECORD_DEPTH, **node_kwargs):
         super().__init__(node_name, **node_kwargs)
+        self.queue_depth = int(queue_depth)  # per-topic subscription history (messages received, not yet written)
         self.writer = BagWriter(path, compression=compression, chunk_size=chunk_size,
                                 custom_data={"recorder": node_name})
         self.path = self.writer.path
@@ -108,7 +117,8 @@ class BagRecorder(Node):
         def callback(data, info, _topic=topic, _type=type_name, _stats=stats):
             self._on_message(_topic, _type, data, info, _stats)
 
-        sub = self._subs[topic] = self.create_subscription(cls, topic, callback, _recording_qos(offered_qos), raw=True)
+        sub = self._subs[topic] = self.create_subscription(cls, topic, callback, _recording_qos(offered_qos, self.queue_depth),
+                                                        raw=True)
         self._publisher_count[topic] = sub.get_publisher_count
         self.get_logger().debug(f"recording {topic} [{type_name}]")
 
@@ -131,7 +141,8 @@ class BagRecorder(Node):
                     type_name, qos = T.TOPIC_TYPES[topic]
                     self._subscribe(topic, type_name, qos)
                 else:
-                    self._subscribe(topic, types[0], _adapt_to_publishers(infos), [i.qos_profile for i in infos])
+                    self._subscribe(topic, types[0], _adapt_to_publishers(infos, self.queue_depth),
+                                    [i.qos_profile for i in infos])
             except Exception as exc:  # e.g. a type not installed here: skip it, keep recording
                 self.get_logger().warning(f"cannot record {topic} [{types[0]}]: {exc}")
                 self._subs[topic] = None
@@ -149,6 +160,26 @@ class BagRecorder(Node):
         self.writer.write(topic, type_name, data, recv, sent, seq)
         if stats is not None:  # the publisher count is asked only when a number does not continue a stream
             stats.add(data, seq, self._publisher_count.get(topic))
+
+    def take_pending(self, max_messages: int = 100000) -> int:
+        """Write every message already queued on the subscriptions, taken directly (no executor round per
+        message: several times faster, so a standalone recorder keeps up and its backlog, lost to a kill -9,
+        stays small). Returns the number taken."""
+        n = 0
+        for sub in list(self._subs.values()):
+            if sub is None:
+                continue
+            while n < max_messages and not self._closed:
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:  # destroyed meanwhile
+                    break
+                if got is None:
+                    break
+                sub.callback(*got)
+                n += 1
+        return n
 
     # -- queries / shutdown ---------------------------------------------------------------------
     def counts(self) -> dict[str, int]:
@@ -220,6 +251,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd")
     parser.add_argument("--chunk-size", type=number(int, lo=1, what=" bytes"), default=DEFAULT_CHUNK_SIZE,
                         help="chunk size in bytes")
+    parser.add_argument("--queue-depth", type=number(int, lo=1, hi=RECORD_DEPTH, what=" messages"),
+                        default=STANDALONE_QUEUE_DEPTH,
+                        help="messages per topic received but not yet written; a kill -9 loses at most these plus "
+                             "the open chunk (1 s); a recorder stalled longer than this drops (and counts) the oldest")
     parser.add_argument("--node-name", default="tsr_bag_recorder")
     parser.add_argument("--use-sim-time", action="store_true", help="log times from /clock")
 
@@ -253,7 +288,8 @@ def run(args) -> int:
         overrides = [Parameter("use_sim_time", value=True)] if args.use_sim_time else []
         try:
             rec = BagRecorder(args.node_name, out, topics, compression=args.compression,
-                              chunk_size=args.chunk_size, parameter_overrides=overrides)
+                              chunk_size=args.chunk_size, parameter_overrides=overrides,
+                              queue_depth=getattr(args, "queue_depth", STANDALONE_QUEUE_DEPTH))
         except Exception as exc:
             print(f"tsr-bag record: {exc}", file=sys.stderr)
             return 1
@@ -263,6 +299,8 @@ def run(args) -> int:
         matched: set[str] = set()
         while not stop:
             executor.spin_once(timeout_sec=0.1)
+            rec.take_pending()  # the backlog at once, not one message per spin
+            rec.writer.flush_due()  # a quiet stream's last chunk goes to disk too (kill -9 bound)
             for topic, n in rec.matched_publishers().items():  # tell when a topic's publishers are matched
                 if n and topic not in matched:
                     matched.add(topic)
