@@ -362,7 +362,7 @@ class ControllerNode(Node):
 
 
 def main(argv=None) -> int:
-    return spin_node(ControllerNode, "controller_node", (ValueError, model.ModelError), argv)
+    return spin_node(ControllerNode, "controller_node", (ValueError, model.ModelError), argv, events=True)
 
 
 if __name__ == "__main__":

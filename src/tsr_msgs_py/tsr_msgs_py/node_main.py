@@ -160,8 +160,9 @@ def unknown_parameters(node) -> list[str]:
 
 
 def spin_node(make_node: Callable, program: str, refused: tuple[type[Exception], ...] = (ValueError,),
-              argv=None, on_stop: Callable | None = None) -> int:
-    """Run one node on a SingleThreadedExecutor until SIGINT/SIGTERM (exit 0). Exit 2 with one line on
+              argv=None, on_stop: Callable | None = None, events: bool = False) -> int:
+    """Run one node on a SingleThreadedExecutor (events: rclpy's EventsExecutor, ~2x the lockstep rate across
+    processes; not for coroutine callbacks or MessageInfo subscriptions) until SIGINT/SIGTERM (exit 0). Exit 2 with one line on
     stderr if the node refuses its parameters (`refused` exceptions, rclpy's parameter exceptions) or a
     params file; exit 0, quietly, also if a stop signal comes before the node spins."""
     args = sys.argv if argv is None else argv
@@ -200,11 +201,19 @@ def spin_node(make_node: Callable, program: str, refused: tuple[type[Exception],
         unknown = unknown_parameters(node)
         if unknown:
             node.get_logger().warning(f"ignoring parameters this node does not declare: {', '.join(unknown)}")
-        executor = SingleThreadedExecutor()
+        if events:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
         executor.add_node(node)
         _stop["phase"] = "spinning"  # from here a stop signal ends the spin: exit 0
         try:
-            executor.spin()
+            if events:  # its spin() is C++ throughout: Python's signal handler runs between these returns
+                while rclpy.ok():
+                    executor.spin_once(timeout_sec=0.1)
+            else:
+                executor.spin()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except RuntimeError:  # RCLError: rclpy's handler shut the context down under the executor

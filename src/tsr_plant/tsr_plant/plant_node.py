@@ -442,7 +442,7 @@ class PlantNode(Node):
 
 
 def main(argv=None) -> int:
-    return spin_node(PlantNode, "plant_node", (model.ModelError,), argv,
+    return spin_node(PlantNode, "plant_node", (model.ModelError,), argv, events=True,
                      on_stop=lambda n: print(f"plant_node: stopped at t={n.plant.t:.3f} s after {n.plant.k} steps",
                                              file=sys.stderr))
 

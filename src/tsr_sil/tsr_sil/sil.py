@@ -45,6 +45,7 @@ STREAM_IDLE_S = 30.0
 # lockstep: wall time the plant waits for the awaited command before the run fails as stalled (generous: a
 # loaded machine delays answers by seconds, never by this; a replan wait adds to it)
 STALL_TIMEOUT_S = 120.0
+CHILD_CHECK_S = 0.02  # wall time between polls of the child processes (a dead node ends the run this soon)
 
 
 class UsageError(ValueError):
@@ -350,11 +351,15 @@ class Loop:
     def __init__(self, executor, children: Children):
         self.executor, self.children = executor, children
         self.extra_executors: list = []  # executors the loop spun before (nodes may still be on them)
+        self._children_checked = -math.inf
 
     def once(self, timeout_s: float = 0.05) -> None:
         if _STOP:
             raise Interrupted(f"interrupted by {signal.Signals(_STOP[0]).name}")
-        self.children.check()
+        now = time.monotonic()
+        if now - self._children_checked >= CHILD_CHECK_S:  # not every spin: a poll per child is a syscall
+            self._children_checked = now
+            self.children.check()
         self.executor.spin_once(timeout_sec=timeout_s)
 
     def until(self, pred, timeout_s: float, what: str) -> None:
@@ -674,9 +679,9 @@ def _fly(loop: Loop, mon: Monitor, tf: float, args, t1: float, quiet: bool) -> f
         before = time.monotonic()
         loop.once()
         now = time.monotonic()
-        if mon.stalled:
-            raise RuntimeError(f"plant {mon.stalled}")
-        if mon.finished:
+        if mon.finished:  # cached; "stalled" is one of the plant's ends
+            if mon.stalled:
+                raise RuntimeError(f"plant {mon.stalled}")
             missing = mon.streams_missing(mon.end_k())
             if not any(missing.values()):
                 break
