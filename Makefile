@@ -1,5 +1,5 @@
 # tsr-sil: `make demo` (set up + chapter scenario, recorded), `make test` (set up + tests),
-# `make test-stress` (the ROS tests with two busy loops on the CPU).
+# `make test-stress` (the whole suite with two busy loops on the CPU).
 PY ?= python3
 VENV := .venv
 VPY := $(VENV)/bin/python
@@ -31,15 +31,13 @@ install: $(STAMP)
 test: install
 	$(VPY) -m pytest -q tests
 
-# The ROS tests (nodes in-process, executables, start-up) under load: two busy loops, started and stopped
-# by PID; the trap stops them however pytest ends. The colcon build test is left out (no ROS graph, slow).
-STRESS_TESTS := tests/test_node_startup.py tests/test_plant_node.py tests/test_controller_node.py \
-	tests/test_planner_node.py tests/test_install.py tests/test_readme_example.py
+# The whole suite under load: two busy loops, started and stopped by PID; the trap stops them however
+# pytest ends. No test is left out: none decides a result by wall time (waits have generous bounds).
 test-stress: install
 	@( while :; do :; done ) & hog1=$$!; ( while :; do :; done ) & hog2=$$!; \
 	trap 'kill $$hog1 $$hog2 2>/dev/null' EXIT; trap 'exit 130' INT TERM; \
 	echo "busy loops: PIDs $$hog1 $$hog2"; \
-	$(VPY) -m pytest -q $(STRESS_TESTS) -k 'not colcon_builds'
+	$(VPY) -m pytest -q tests
 
 demo: install
 	mkdir -p build/demo
