@@ -22,6 +22,9 @@ from .plant_core import Plant
 from .plant_params import PARAMS, config_from_values, sensor_config_from_values  # noqa: F401  (the table, ROS-free)
 from .sensors import Sensor
 
+# what may change while the plant runs (the watchdog reads the timeout at every tick)
+RUNTIME_PARAMS = ("publish_visualization", "visualization_period_s", "diagnostics_period_s", "lockstep_timeout_s")
+
 
 def _preload_type_support() -> None:
     """Load the message and service type supports the node (and rclpy's parameter services) use; they take
@@ -88,6 +91,8 @@ class PlantNode(Node):
         self.done = False
         self._last_diag_ns = -1
         self._last_publish_wall = 0.0
+        self._wait_ticks = 0  # watchdog ticks since the last state was published
+        self._watchdog_period_s = 0.05
         self._timer = None
         self._publish_status(DIAG_OK, "waiting for start" if not self._values["autostart"] else "running")
         if self._values["autostart"]:
@@ -103,12 +108,9 @@ class PlantNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         if self.done:
             return SetParametersResult(successful=False, reason="the run has finished; start a new plant node")
-        if self.running and any(p.name not in ("publish_visualization", "visualization_period_s", "diagnostics_period_s",
-                                               "lockstep_timeout_s")
-                                for p in params):
+        if self.running and any(p.name not in RUNTIME_PARAMS for p in params):
             return SetParametersResult(successful=False,
-                                       reason="only publish_visualization, diagnostics_period_s and "
-                                              "lockstep_timeout_s can change while running")
+                                       reason=f"only {', '.join(RUNTIME_PARAMS)} can change while running")
         self._values = proposed
         self.config = config_from_values(proposed)
         if not self.running:
@@ -125,7 +127,7 @@ class PlantNode(Node):
         self.running = True
         cfg = self.config
         if cfg.timing_mode == "lockstep":
-            period = min(cfg.lockstep_timeout_s / 4, 0.05)
+            period = self._watchdog_period_s = min(cfg.lockstep_timeout_s / 4, 0.05)
             self._timer = self.create_timer(period, self._lockstep_watchdog, clock=self._steady)
         else:
             rtf = cfg.real_time_factor
@@ -173,20 +175,37 @@ class PlantNode(Node):
 
     # --- stepping -------------------------------------------------------------------------------
     def _lockstep_watchdog(self) -> None:
+        """Steady-clock tick while the plant waits for the command for t_k. The wait counts as over only when
+        both the wall time and the ticks seen since the last state reach lockstep_timeout_s: a process that was
+        stopped (SIGSTOP, no ticks) does not count its pause as the controller's silence."""
         if self.done:
             return
-        if time.monotonic() - self._last_publish_wall > self.config.lockstep_timeout_s:
-            self.timeouts += 1
-            self.missed_commands += 1
-            reason = f"no command for t={self.plant.t:.3f} s within {self.config.lockstep_timeout_s} s"
-            if self.missed_commands > self._values["hold_command_periods"]:
-                # the controller is gone: thrusters off, the deployer keeps its rate (no acceleration)
-                self.u_hold = np.zeros(4)
-                reason += f" ({self.missed_commands} in a row): no controller, thrusters off"
+        self._wait_ticks += 1
+        timeout = self.config.lockstep_timeout_s
+        if (self._wait_ticks * self._watchdog_period_s < timeout
+                or time.monotonic() - self._last_publish_wall <= timeout):
+            return
+        self._wait_ticks = 0
+        self.timeouts += 1
+        self.missed_commands += 1
+        reason = f"no command for t={self.plant.t:.3f} s within {timeout:g} s"
+        if self.config.lockstep_timeout_action == "fail":
+            # the plant never advances without its command: the run ends here, with the reason
+            self.done = True
             self.last_error = reason
-            self.get_logger().warning(f"{reason}; applying {self.u_hold.tolist()}")
-            self._publish_diagnostics(DIAG_WARN, reason)
-            self._step()
+            self.get_logger().error(f"stalled: {reason}")
+            self._publish_diagnostics(DIAG_ERROR, f"stalled: {reason}")
+            self._publish_status(DIAG_ERROR, f"stalled: {reason}")
+            return
+        # action hold (fault injection): step with the held command
+        if self.missed_commands > self._values["hold_command_periods"]:
+            # the controller is gone: thrusters off, the deployer keeps its rate (no acceleration)
+            self.u_hold = np.zeros(4)
+            reason += f" ({self.missed_commands} in a row): no controller, thrusters off"
+        self.last_error = reason
+        self.get_logger().warning(f"{reason}; applying {self.u_hold.tolist()}")
+        self._publish_diagnostics(DIAG_WARN, reason)
+        self._step()
 
     def _free_tick(self) -> None:
         if not self.done:
@@ -247,6 +266,7 @@ class PlantNode(Node):
             self._publish_diagnostics(DIAG_OK if not self.last_error else DIAG_WARN,
                                       self.last_error or "running")
         self._last_publish_wall = time.monotonic()
+        self._wait_ticks = 0
 
     def _publish_visualization(self, t: float, x: np.ndarray) -> None:
         from geometry_msgs.msg import Point
@@ -328,7 +348,7 @@ class PlantNode(Node):
 
 
 def main(argv=None) -> int:
-    return spin_node(PlantNode, "plant_node", (model.ModelError,), argv,
+    return spin_node(PlantNode, "plant_node", (model.ModelError,), argv, events=True,
                      on_stop=lambda n: print(f"plant_node: stopped at t={n.plant.t:.3f} s after {n.plant.k} steps",
                                              file=sys.stderr))
 

@@ -13,7 +13,7 @@ from tsr_msgs_py.params import defaults as spec_defaults
 from . import actuators, model, scenario
 from .beads import TetherConfig
 from .integrator import INTEGRATORS
-from .plant_core import PLANT_VARIANTS, TIMING_MODES, PlantConfig
+from .plant_core import LOCKSTEP_TIMEOUT_ACTIONS, PLANT_VARIANTS, TIMING_MODES, PlantConfig
 from .physical_params import PHYSICAL_PARAMS, model_params
 from .sensors import MAX_LATENCY_PERIODS, SensorConfig
 
@@ -29,11 +29,14 @@ PARAMS = [
     ParamSpec("timing_mode", "lockstep", "lockstep: step when the command for the current time arrives; "
               "free: step on a wall timer", choices=TIMING_MODES),
     ParamSpec("real_time_factor", 1.0, "free mode speed: simulated s per wall s; 0 = as fast as possible", (0.0, 1e6)),
-    ParamSpec("hold_command_periods", 10, "lockstep: periods the last valid command is held when none (or only "
-              "rejected ones) arrives; "
+    ParamSpec("hold_command_periods", 10, "lockstep, action hold: periods the last valid command is held when none "
+              "(or only rejected ones) arrives; "
               "after that the thrusters are switched off and the deploy acceleration is 0", (0, 1000000)),
-    ParamSpec("lockstep_timeout_s", 1.0, "lockstep: wall time to wait for a command, then hold the last one [s]",
-              (1e-3, 3600.0)),
+    ParamSpec("lockstep_timeout_s", 60.0, "lockstep: wall time without the awaited command before "
+              "lockstep_timeout_action is taken [s]", (1e-3, 86400.0)),
+    ParamSpec("lockstep_timeout_action", "fail", "lockstep: fail (the run ends 'stalled' with the reason; the "
+              "default: the plant never advances without its command) or hold (fault injection: step with the "
+              "held command; the result then depends on the machine's load)", choices=LOCKSTEP_TIMEOUT_ACTIONS),
     ParamSpec("end_time_s", 300.0, "simulated end time; 0 = run until stopped [s]", (0.0, 1e7)),
     ParamSpec("autostart", True, "start stepping at once; if false, wait for the start service"),
     ParamSpec("initial_length_m", scenario.INITIAL_LENGTH_M, "initial deployed length l [m]", (1e-3, 1e6)),
@@ -122,4 +125,5 @@ def config_from_values(v: dict) -> PlantConfig:
                        substeps=int(v["substeps"]), integrator=v["integrator"], limits=limits,
                        initial_state=tuple(x0), end_time_s=v["end_time_s"], timing_mode=v["timing_mode"],
                        real_time_factor=v["real_time_factor"], lockstep_timeout_s=v["lockstep_timeout_s"],
+                       lockstep_timeout_action=v["lockstep_timeout_action"],
                        tether=tether_config_from_values(v))

@@ -22,11 +22,19 @@ import numpy as np
 from .sil_args import (CONTROLLERS, GRAPH_CHECK_S, MODELS, PLANT_MODELS, UsageError,  # noqa: F401  (the CLI)
                        build_parser, parse_assignments, spec_from_args, options_from_args, validate)
 from .sil_children import ChildDied, Children, executable
-from .sil_monitor import Monitor, json_safe, stream_report
+from .sil_monitor import IncompleteStreams, Monitor, json_safe, stream_report
 from .spec import RunnerOptions, RunSpec
 from .summary import PlantReport, RunSummary, build as build_summary, reference_of
 
-END_GRACE_S = 3.0  # after the plant finished: wall time to wait for samples still in flight
+# after the plant ended: spinning time without a new sample after which missing samples fail the run
+STREAM_IDLE_S = 30.0
+# lockstep: wall time the plant waits for the awaited command before the run fails as stalled (generous: a
+# loaded machine delays answers by seconds, never by this; a replan wait adds to it)
+STALL_TIMEOUT_S = 120.0
+CHILD_CHECK_S = 0.02  # wall time between polls of the child processes (a dead node ends the run this soon)
+
+
+IncompleteRun = IncompleteStreams  # the plant ended but not every sample arrived: no summary is computed
 
 
 def _progress(msg: str, quiet: bool) -> None:
@@ -36,10 +44,12 @@ def _progress(msg: str, quiet: bool) -> None:
 
 def plant_values(spec: RunSpec, options: RunnerOptions, tf: float) -> dict:
     """The plant node's parameters: the spec's physics and the runner's settings (end, start, lockstep)."""
-    values = {**spec.plant_values(), "end_time_s": tf, "autostart": False, "lockstep_timeout_s": 2.0,
+    values = {**spec.plant_values(), "end_time_s": tf, "autostart": False, "lockstep_timeout_s": STALL_TIMEOUT_S,
               "visualization_period_s": float(options.visualization_period_s)}
     if spec.replanning.on:  # the plant must outwait the controller's deferred answer at a version's start
-        values["lockstep_timeout_s"] = max(2.0, float(spec.replanning.wait_s) + 5.0)
+        values["lockstep_timeout_s"] = max(STALL_TIMEOUT_S, float(spec.replanning.wait_s) + 5.0)
+    if options.hold_command_after_s is not None:  # fault injection: step with the held command (load-dependent)
+        values.update(lockstep_timeout_action="hold", lockstep_timeout_s=float(options.hold_command_after_s))
     return values
 
 
@@ -72,11 +82,16 @@ class Loop:
 
     def __init__(self, executor, children: Children):
         self.executor, self.children = executor, children
+        self.extra_executors: list = []  # executors the loop spun before (nodes may still be on them)
+        self._children_checked = -math.inf
 
     def once(self, timeout_s: float = 0.05) -> None:
         if _STOP:
             raise Interrupted(f"interrupted by {signal.Signals(_STOP[0]).name}")
-        self.children.check()
+        now = time.monotonic()
+        if now - self._children_checked >= CHILD_CHECK_S:  # not every spin: a poll per child is a syscall
+            self._children_checked = now
+            self.children.check()
         self.executor.spin_once(timeout_sec=timeout_s)
 
     def until(self, pred, timeout_s: float, what: str) -> None:
@@ -190,11 +205,14 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
         mon = Monitor(runner, 1.0 / spec.rate_hz, truth=any(k.startswith("sensor_") for k in spec.plant_values()))
         if bag is not None:
             from tsr_msgs_py.recorder_node import BagRecorder
-            bag.parent.mkdir(parents=True, exist_ok=True)
             topics_ = list(options.bag_topics) if options.bag_topics else None
             if topics_ == ["all"]:
                 topics_ = "all"
-            recorder = BagRecorder("tsr_bag_recorder", str(bag), topics=topics_)
+            try:
+                bag.parent.mkdir(parents=True, exist_ok=True)
+                recorder = BagRecorder("tsr_bag_recorder", str(bag), topics=topics_)
+            except OSError as exc:
+                raise UsageError(f"--bag {bag}: {exc.strerror or exc}") from None
             executor.add_node(recorder)
             nodes.append(recorder)
         plant = controller = planner = None
@@ -258,8 +276,10 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
         recorded = recorder.recorded_topics if recorder is not None else []
         state_subs = 2 + (topics.STATE in recorded)  # controller, monitor, recorder
         command_subs = 1 + (topics.COMMAND in recorded)  # plant, recorder
+        truth_subs = (mon.truth is not None) + (topics.TRUTH_STATE in recorded)  # the plant publishes it on demand
         loop.until(lambda: runner.count_subscribers(topics.STATE) >= state_subs
-                   and runner.count_subscribers(topics.COMMAND) >= command_subs, 30, "subscribers")
+                   and runner.count_subscribers(topics.COMMAND) >= command_subs
+                   and runner.count_subscribers(topics.TRUTH_STATE) >= truth_subs, 30, "subscribers")
         _progress(f"closed loop to t_f = {tf:.1f} s at {spec.rate_hz:g} Hz ({spec.plant_model} plant, "
                   f"{spec.controller} control)", quiet)
         if loop_executor is not None:
@@ -269,18 +289,13 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
                 if n is not planner or spec.replanning.on:
                     executor.remove_node(n)
                     loop_executor.add_node(n)
+            loop.extra_executors.append(loop.executor)
             loop.executor = loop_executor
         t1 = time.monotonic()
         ok, message = _call_trigger(loop, runner, topics.PLANT_START_SERVICE, 30)
         if not ok:
             raise RuntimeError(f"plant did not start: {message}")
-        wall = _fly(loop, mon, tf, spec.rate_hz, options.timeout_s, t1, quiet)
-        # the input applied over the last period arrives after the last state
-        last_k = mon.states.last_k
-        try:
-            loop.until(lambda: mon.applied.missing(last_k - 1) == 0, END_GRACE_S, "the last applied command")
-        except TimeoutError:
-            pass  # reported as missing in the summary
+        wall = _fly(loop, mon, tf, options.timeout_s, t1, quiet)
         out = summarize(spec, options, mon, tf, wall)
         out["plan_wall_s"] = plan_wall
         if spec.replanning.on:
@@ -292,13 +307,7 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
         return out
     finally:
         if recorder is not None:
-            from tsr_msgs_py.recorder_node import drain
-            try:
-                drain(loop.executor, recorder)
-            except Exception as exc:
-                _progress(f"bag drain stopped early: {exc!r}", quiet)
-            recorder.close()  # finalize the bag also after a signal or a failure
-            _progress(f"bag {bag} closed: {sum(recorder.counts().values())} messages", quiet)
+            _close_bag(loop, recorder, nodes, children, bag, quiet)
         children.stop()
         for ex in (executor, loop_executor):
             if ex is not None:
@@ -312,9 +321,44 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
             signal.signal(sig, handler)
 
 
+def _close_bag(loop: Loop, recorder, nodes: list, children: Children, bag: Path, quiet: bool) -> None:
+    """Finalize the bag, also after a signal or a failure: first stop the flight (the in-process nodes leave
+    the executors, the child processes are stopped), so that the drain takes only what is queued for the
+    recorder instead of flying on to t_f (it used to take 50-60 s after a Ctrl-C)."""
+    from tsr_msgs_py.recorder_node import drain
+
+    flight_over = [n for n in nodes if n is not recorder]
+    for ex in {id(e): e for e in (loop.executor, *loop.extra_executors)}.values():
+        for n in flight_over:
+            if n in ex.get_nodes():
+                ex.remove_node(n)
+    if _STOP:
+        children.stop()  # interrupted: the children would fly on while the recorder drains
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor()
+    try:
+        for e in (loop.executor, *loop.extra_executors):
+            if recorder in e.get_nodes():
+                e.remove_node(recorder)
+        ex.add_node(recorder)
+        drain(ex, recorder)
+    except Exception as exc:
+        _progress(f"bag drain stopped early: {exc!r}", quiet)
+    finally:
+        ex.shutdown()
+    recorder.close()
+    _progress(f"bag {bag} closed: {sum(recorder.counts().values())} messages", quiet)
+
+
 def summarize(spec: RunSpec, options: RunnerOptions, mon: Monitor, tf: float, wall_s: float) -> RunSummary:
-    """The RunSummary of the monitored streams (the one builder, tsr_sil.summary.build)."""
+    """The RunSummary of the monitored streams (the one builder, tsr_sil.summary.build); only of complete
+    streams (IncompleteRun otherwise: never a summary of part of the run)."""
     from tsr_plant import model
+
+    end_k = mon.end_k()
+    missing = mon.streams_missing(end_k) if end_k >= 0 else {"plant end": 1}
+    if any(missing.values()):
+        raise IncompleteRun(f"incomplete streams, no summary: missing {missing}")
 
     states, applied = mon.aligned()
     n = min(len(states) - 1, len(applied))
@@ -390,23 +434,32 @@ def _deviation_from_plan(mon: Monitor) -> dict:
     return out
 
 
-def _fly(loop: Loop, mon: Monitor, tf: float, rate_hz: float, timeout_s: float, t1: float, quiet: bool) -> float:
-    """Spin until the plant finished and every state up to t_f arrived (or the grace after the end ran out)."""
-    last_k = int(round(tf * rate_hz))
-    last_report = t1
+def _fly(loop: Loop, mon: Monitor, tf: float, timeout_s: float, t1: float, quiet: bool) -> float:
+    """Spin until the plant ended and every state (and applied command) up to its end arrived. No fixed grace:
+    after the end the runner waits as long as samples keep arriving, and fails the run (IncompleteRun, with the
+    counts) only after STREAM_IDLE_S of spinning without one. A plant that stalled fails the run with its reason."""
     deadline = t1 + timeout_s
-    finished_at = None
+    last_report = t1
+    idle_s, received = 0.0, -1
     while True:
+        before = time.monotonic()
         loop.once()
         now = time.monotonic()
-        if mon.diverged:
-            break
-        if mon.finished:
-            if mon.states.missing(last_k) == 0:
+        if mon.finished:  # cached; "stalled" is one of the plant's ends
+            if mon.stalled:
+                raise RuntimeError(f"plant {mon.stalled}")
+            missing = mon.streams_missing(mon.end_k())
+            if not any(missing.values()):
                 break
-            finished_at = finished_at or now
-            if now - finished_at > END_GRACE_S:
-                break  # samples lost on the way: counted in the summary, not waited for
+            if mon.received() != received:
+                received, idle_s = mon.received(), 0.0
+            else:
+                # spin time without a new sample; a pause of this process (SIGSTOP) counts one spin at most
+                idle_s += min(now - before, 0.25)
+                if idle_s > STREAM_IDLE_S:
+                    raise IncompleteRun(f"the plant ended at t = {mon.end_k() * mon.period_ns * 1e-9:.1f} s but "
+                                        f"{_missing_text(missing)} did not arrive ({STREAM_IDLE_S:g} s of spinning "
+                                        "without a new sample): no summary from incomplete streams")
         if now > deadline:
             raise TimeoutError(f"closed loop did not finish within {timeout_s:g} s "
                                f"(last state at t = {mon.latest_state_time():.1f} s of {tf:.1f} s)")
@@ -416,9 +469,16 @@ def _fly(loop: Loop, mon: Monitor, tf: float, rate_hz: float, timeout_s: float, 
     return time.monotonic() - t1
 
 
+def _missing_text(missing: dict) -> str:
+    return ", ".join(f"{n} {name.replace('_', ' ')}" for name, n in missing.items() if n)
+
+
 def format_summary(s: dict) -> str:
     f = s["fuel"]
+    verdict = ("captured" if s.get("captured") else "NOT captured") + \
+        f" (C within {s['capture_tolerance_m']:g} m of the capture point at t_f)"
     lines = [
+        f"run {s.get('status', '?')}: {verdict}",
         f"plan: {s['plan_model']} model, t_f = {s['tf_s']:.1f} s; plant: {s['plant_model']}; "
         f"controller: {s['controller']} ({s['gain_schedule']} gains); deviation: {s['deviation']}",
         f"final error to capture point: C {s['final_error_C_m'] * 1e3:.1f} mm, B {s['final_error_B_m']:.3f} m",
@@ -484,10 +544,13 @@ def main(argv=None) -> int:
             return 2
         except (RuntimeError, TimeoutError, ChildDied) as exc:
             return _fail(args, str(exc), 1)
-        summary["status"] = "diverged" if summary.get("diverged") else "success"
+        summary["status"] = ("diverged" if summary.get("diverged") else "success" if summary["captured"]
+                             else "missed")
         summary = json_safe(summary)
         print(json.dumps(summary, allow_nan=False) if args.json else format_summary(summary))
-        return 0 if summary["status"] == "success" else 1
+        if summary["status"] == "diverged":
+            return 1
+        return 3 if summary["status"] == "missed" and args.require_capture else 0
     except (KeyboardInterrupt, Interrupted):
         print("tsr-sil: interrupted; the bag (if any) is finalized", file=sys.stderr)
         return 130

@@ -29,7 +29,8 @@ FIELD_OPTIONS = {
     "replanning.period_s": "--replan-period", "replanning.latency_s": "--replan-latency",
     "replanning.min_horizon_s": "--replan-min-horizon", "replanning.wait_s": "--replan-wait", "plan_file": "--plan",
     "scenario": "--scenario", "timeout_s": "--timeout", "graph_check_s": "--graph-check",
-    "visualization_period_s": "--vis-period",
+    "visualization_period_s": "--vis-period", "capture_tolerance_m": "--capture-tolerance",
+    "hold_command_after_s": "--hold-command-after",
 }
 
 
@@ -105,6 +106,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall time to look for TSR nodes already running on the domain before starting (0: skip) [s]")
     g.add_argument("--vis-period", type=float, default=RunnerOptions.visualization_period_s, metavar="S",
                    help="simulated time between robot pose / tether marker messages (0: every period) [s]")
+    g.add_argument("--hold-command-after", type=float, default=None, metavar="S",
+                   help="fault injection: when no command arrives within S s of wall time the plant steps with the "
+                        "last one held (then thrusters off) instead of failing the run; the result then depends on "
+                        "the machine's load. Off by default: the plant waits for every command and a wait over "
+                        "120 s fails the run as stalled")
+    g = p.add_argument_group("verdict")
+    g.add_argument("--capture-tolerance", type=float, default=RunSpec.capture_tolerance_m, metavar="M",
+                   help="a completed run is captured when C ends within M of the capture point [m]")
+    g.add_argument("--require-capture", action="store_true",
+                   help="exit 3 when the run completed but did not capture")
     g = p.add_argument_group("output")
     g.add_argument("--bag", type=Path, default=None, help="record the run to this MCAP file")
     g.add_argument("--bag-topics", nargs="+", default=None, metavar="TOPIC",
@@ -167,7 +178,8 @@ def spec_from_args(args) -> RunSpec:
             min_tension_N=args.min_tension,
             replanning=Replanning(period_s=args.replan_period, latency_s=args.replan_latency,
                                   min_horizon_s=args.replan_min_horizon, wait_s=args.replan_wait),
-            plan_file=None if args.plan is None else str(args.plan), **fields)
+            plan_file=None if args.plan is None else str(args.plan),
+            capture_tolerance_m=args.capture_tolerance, **fields)
     except SpecError as exc:
         raise _usage(exc) from None
 
@@ -181,6 +193,11 @@ def options_from_args(args) -> RunnerOptions:
     """The RunnerOptions of parsed tsr-sil arguments; UsageError naming the option."""
     if args.bag is not None:
         check_writable(args.bag, "--bag")
+        from tsr_msgs_py import cli_checks
+        try:  # a real write probe: permission bits say nothing under /proc or on a read-only mount
+            cli_checks.check_out_file(args.bag, "--bag")
+        except cli_checks.UsageError as exc:
+            raise UsageError(str(exc)) from None
     if args.bag_topics:
         from tsr_msgs_py import topics  # (imports rclpy's QoS: tsr-sil's recorder is ROS anyway)
         unknown = [t for t in args.bag_topics if t not in topics.TOPIC_TYPES and t != "all"]
@@ -190,7 +207,8 @@ def options_from_args(args) -> RunnerOptions:
     try:
         return RunnerOptions(processes=bool(args.processes), bag=None if args.bag is None else str(args.bag),
                              bag_topics=args.bag_topics, quiet=bool(args.quiet), timeout_s=args.timeout,
-                             graph_check_s=args.graph_check, visualization_period_s=args.vis_period)
+                             graph_check_s=args.graph_check, visualization_period_s=args.vis_period,
+                             hold_command_after_s=args.hold_command_after)
     except SpecError as exc:
         raise _usage(exc) from None
 

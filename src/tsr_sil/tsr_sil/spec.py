@@ -111,6 +111,7 @@ class RunSpec:
     end_time_s: float | None = None  # None: the trajectory's t_f
     plan_file: str | None = None  # fly this saved plan (tsr-plan --out) instead of planning
     approach: str = "chapter"  # the per-state controller (tsr_sil.approaches.APPROACHES)
+    capture_tolerance_m: float = 0.5  # a completed run is captured when C ends within this of the capture point
 
     def __post_init__(self):
         for name in ("params", "plant_params", "controller_params", "planner_params", "sensors", "actuators"):
@@ -181,6 +182,9 @@ class RunSpec:
             table("end_time_s", "plant", "end_time_s", self.end_time_s)
             if not self.end_time_s > 0:
                 raise SpecError("end_time_s", f"{self.end_time_s!r} must be > 0 (or None: the plan's t_f)")
+        tol = self.capture_tolerance_m
+        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol > 0):
+            raise SpecError("capture_tolerance_m", f"{tol!r} must be a finite number > 0 m")
         if self.plan_file is not None and not isinstance(self.plan_file, str):
             raise SpecError("plan_file", f"{self.plan_file!r} must be a path (string) or None")
 
@@ -406,6 +410,9 @@ class RunnerOptions:
     timeout_s: float = 600.0  # wall-time limit of the whole run
     graph_check_s: float = 1.0  # wall time to look for TSR nodes already on the domain (0: skip)
     visualization_period_s: float = 0.5  # simulated time between robot pose / tether marker messages (0: every period)
+    # fault injection (ROS runner only): a command missing this long [s] of wall time is replaced by the held one
+    # (the result then depends on the load); None: the plant waits, a stall fails the run
+    hold_command_after_s: float | None = None
 
     def __post_init__(self):
         for field, (lo, hi) in (("timeout_s", TIMEOUT_RANGE_S), ("graph_check_s", GRAPH_CHECK_RANGE_S),
@@ -413,5 +420,9 @@ class RunnerOptions:
             v = getattr(self, field)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and lo <= v <= hi):
                 raise SpecError(field, f"{v!r} is outside [{lo:g}, {hi:g}] s")
+        h = self.hold_command_after_s
+        if h is not None and (isinstance(h, bool) or not isinstance(h, (int, float))
+                              or not (math.isfinite(h) and 1e-3 <= h <= 3600.0)):
+            raise SpecError("hold_command_after_s", f"{h!r} is outside [0.001, 3600] s")
         if self.bag_topics is not None:
             object.__setattr__(self, "bag_topics", tuple(self.bag_topics))

@@ -17,7 +17,7 @@ import numpy as np
 
 KEYS = (
     # outcome
-    "status", "reason", "diverged",
+    "status", "reason", "diverged", "completed", "captured", "capture_tolerance_m",
     # what was flown
     "scenario", "deviation", "approach", "plan_model", "plant_model", "controller", "gain_schedule", "rate_hz",
     "plant_param", "plan", "tf_s", "spec",
@@ -127,6 +127,12 @@ def build(spec, *, runner: str, t, x, applied, reference, status: str, reason: s
     if unknown:
         raise KeyError(f"not summary keys: {unknown}")
     out.update(extra)
+    # completed: the plant reached its end with complete streams; captured: and C within the spec's tolerance
+    out["completed"] = bool(status == "ok" and not out["diverged"] and t.size > 0)
+    err = out["final_error_C_m"]
+    out["capture_tolerance_m"] = float(spec.capture_tolerance_m)
+    out["captured"] = bool(out["completed"] and err is not None and math.isfinite(err)
+                           and err <= spec.capture_tolerance_m)
     return out
 
 
