@@ -4,10 +4,8 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -15,53 +13,10 @@ import numpy as np
 import pytest
 import yaml
 
-# one plan cache per test session (subprocesses inherit it), not the user's ~/.cache
-os.environ.setdefault("TSR_PLAN_CACHE", tempfile.mkdtemp(prefix="tsr_plan_cache_"))
-
+from campaign_helpers import SMALL, VENV_BIN, free_port, rows, same, start_cluster, write
 from tsr_sil import campaign, campaign_report, sil
-from tsr_sil.campaign import CampaignError
 
-VENV_BIN = Path(sys.executable).parent
 SHIPPED = Path(sys.prefix) / "share" / "tsr_sil" / "config" / "chapter_dispersions.yaml"
-
-# a short, fast campaign (the first 10 s of the chapter scenario) with every kind of dispersion
-SMALL = {
-    "name": "small", "deviation": True, "runs": 6, "seed": 7, "end_time_s": 10.0,
-    "dispersions": {
-        "l0": {"dist": "normal", "mean": 1.0, "std": 0.02},
-        "theta_dot0": {"dist": "uniform", "low": -0.001, "high": 0.001},
-        "m_B": {"dist": "normal", "mean": 2.0, "std": 0.04},
-        "thrust_scale_F_Bz": {"dist": "normal", "mean": 1.0, "std": 0.03},
-        "misalignment_F_Bx": {"dist": "normal", "mean": 0.0, "std": 0.01},
-        "deploy_accel_bias": {"dist": "normal", "mean": 0.0, "std": 0.001},
-        "sensor_noise_phi": {"dist": "uniform", "low": 0.0, "high": 5e-4},
-        "sensor_latency": {"dist": "choice", "values": [0, 1, 2]},
-        "fault_thruster": {"dist": "choice", "values": ["none", "F_M"]},
-        "fault_mode": "scale",
-        "fault_value": {"dist": "uniform", "low": 0.0, "high": 0.5},
-        "fault_start_s": {"dist": "uniform", "low": 0.0, "high": 5.0},
-        "fault_duration_s": 2.0,
-        "command_drop": {"dist": "uniform", "low": 0.0, "high": 0.1},
-        "mu": 0.0045,
-    },
-}
-
-
-def write(tmp_path, data, name="c.yaml"):
-    path = tmp_path / name
-    path.write_text(yaml.safe_dump(data))
-    return path
-
-
-def rows(out):
-    return [{k: v for k, v in r.items() if k not in campaign.NONIDENTITY_COLUMNS}
-            for r in campaign.read_results(Path(out) / campaign.RESULTS_DIR).to_pylist()]
-
-
-def same(a, b):
-    def eq(x, y):
-        return x == y or (isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y))
-    return len(a) == len(b) and all(r.keys() == s.keys() and all(eq(r[k], s[k]) for k in r) for r, s in zip(a, b))
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +49,8 @@ def test_a_run_is_reproducible_alone_from_its_id(small_file, reference_rows):
     c = campaign.load_campaign(small_file)
     from tsr_sil import core_loop
     traj = core_loop.plan(campaign.plan_spec(c))
-    again = campaign.run_one(c.to_payload(), 4, traj)
+    payload = dict(c.to_payload(), code_version=campaign.code_version(), plan_hash=campaign.plan_hash(traj))
+    again = campaign.run_one(payload, 4, traj)
     assert same([{k: v for k, v in again.items() if k not in campaign.NONIDENTITY_COLUMNS}], [reference_rows[4]])
 
 
@@ -105,49 +61,10 @@ def test_local_cluster_gives_the_same_rows(small_file, reference_rows, tmp_path,
     assert same(rows(out), reference_rows)
 
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture
 def external_cluster(tmp_path):
-    """A real `dask scheduler` and two `dask worker`s on localhost, stopped by PID at teardown."""
-    port = _free_port()
-    addr = f"tcp://127.0.0.1:{port}"
-    procs = []
-    log = open(tmp_path / "dask.log", "w")
-    try:
-        procs.append(subprocess.Popen([str(VENV_BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                                       "--no-dashboard"], stdout=log, stderr=subprocess.STDOUT))
-        for _ in range(2):
-            procs.append(subprocess.Popen([str(VENV_BIN / "dask"), "worker", addr, "--nthreads", "1", "--no-nanny",
-                                           "--host", "127.0.0.1", "--no-dashboard"], stdout=log,
-                                          stderr=subprocess.STDOUT, cwd=tmp_path))
-        from dask.distributed import Client
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with Client(addr, timeout="2s", set_as_default=False) as client:
-                    client.wait_for_workers(2, timeout=30)
-                break
-            except (OSError, TimeoutError):
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.2)
+    for addr, _ in start_cluster(tmp_path):
         yield addr
-    finally:
-        for p in procs[::-1]:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-        log.close()
 
 
 def test_external_scheduler_gives_the_same_rows(small_file, reference_rows, tmp_path, external_cluster):
@@ -295,11 +212,11 @@ def test_bad_campaign_files_give_one_line_exit_2_and_write_nothing(tmp_path, cap
 def test_bad_command_lines_exit_2_and_leave_previous_results_untouched(small_file, tmp_path, capsys):
     out = tmp_path / "out"
     assert campaign.main([str(small_file), "--workers", "0", "--out", str(out), "--runs", "2", "--json"]) == 0
-    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
     capsys.readouterr()
-    port = _free_port()  # nothing listens there
+    port = free_port()  # nothing listens there
     for argv, message in [
-        (["--runs", "0"], "N must be >= 1"),
+        (["--runs", "0"], "0 must be >= 1"),
         (["--scheduler", f"tcp://127.0.0.1:{port}"], "cannot reach the Dask scheduler"),
         ([], "already holds a campaign"),  # a second run into the same directory needs --resume
     ]:
@@ -309,7 +226,7 @@ def test_bad_command_lines_exit_2_and_leave_previous_results_untouched(small_fil
     other = write(tmp_path, dict(SMALL, seed=8), "other.yaml")
     assert campaign.main([str(other), "--workers", "0", "--out", str(out), "--resume"]) == 2
     assert "different campaign" in capsys.readouterr().err
-    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name != ".lock"} == before
     fresh = tmp_path / "never"
     assert campaign.main([str(small_file), "--out", str(fresh), "--scheduler", f"tcp://127.0.0.1:{port}"]) == 2
     assert not fresh.exists()

@@ -24,21 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from .campaign_dispersions import CampaignError
+from .campaign_stats import (FAULT_QUANTITIES, Z95, applies, convergence, envelope, failure_categories, fault_present,  # noqa: F401
+                             percentile_intervals, wilson_interval)
 
-Z95 = 1.959963984540054
-
-
-def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion."""
-    if n <= 0:
-        return (math.nan, math.nan)
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    lo, hi = centre - half, centre + half
-    # the ends are exactly 0 / 1 when every run failed / succeeded (the formula gives them up to rounding)
-    return (0.0 if successes == 0 else max(0.0, lo), 1.0 if successes == n else min(1.0, hi))
 
 
 def percentiles(values, qs=(50, 95, 99)) -> dict:
@@ -131,18 +119,21 @@ def analyse(table, tolerance: float | None = None) -> dict:
     fuel = np.array(cols["fuel_total"], dtype=float)
     disp = [c[2:] for c in table.column_names if c.startswith("d_")]
     failed = ~success
+    specs = meta.get("dispersion_specs", {})
+    swept = list(meta.get("sweep", []))
     sens = []
     for name in disp:
         vals = cols[f"d_{name}"]
-        distinct = {v for v in vals if v is not None}
-        if len(distinct) <= 1:
-            continue
-        idx = [i for i, v in enumerate(vals) if v is not None]
+        where = applies(name, cols, n)  # the fault's value and timing: over the faulted runs only
+        idx = [i for i, v in enumerate(vals) if v is not None and where[i]]
         v_sel = [vals[i] for i in idx]
+        if len(set(v_sel)) <= 1 or name in swept:
+            continue
         info = failure_information(v_sel, failed[idx])
         numeric = not any(isinstance(v, str) for v in v_sel)
         rho = spearman(v_sel, err[idx]) if numeric else 0.0
-        entry = {"name": name, "failure_information": info, "spearman_rho_final_error": rho}
+        entry = {"name": name, "failure_information": info, "spearman_rho_final_error": rho, "over_runs": len(idx),
+                 "over": "runs with a fault" if len(idx) < n and name in FAULT_QUANTITIES else "all runs"}
         labels, edges = _bins(v_sel, len(v_sel))
         rates = []
         for b in range(int(labels.max()) + 1):
@@ -163,7 +154,8 @@ def analyse(table, tolerance: float | None = None) -> dict:
         # (G = 2 n MI_plug-in ~ chi^2 with B - 1 degrees of freedom), Bonferroni over the quantities ranked
         for e in sens:
             vals = cols[f"d_{e['name']}"]
-            sel = [i for i, v in enumerate(vals) if v is not None]
+            where = applies(e["name"], cols, n)
+            sel = [i for i, v in enumerate(vals) if v is not None and where[i]]
             e["p_value"] = independence_p_value([vals[i] for i in sel], failed[sel])
             e["significant"] = bool(e["p_value"] < 0.05 / len(sens))
     order = sorted(range(n), key=lambda i: (status[i] == "ok", -(err[i] if np.isfinite(err[i]) else math.inf)))
@@ -173,13 +165,31 @@ def analyse(table, tolerance: float | None = None) -> dict:
                       "reason": cols["reason"][i], metric: float(err[i]), "fuel_total": float(fuel[i]),
                       "dispersed": {d: cols[f"d_{d}"][i] for d in disp}})
     counts = {s: int((status == s).sum()) for s in sorted(set(status))}
+    present = fault_present(cols, n)
+    conditional = {}
+    for label, m in (("with a fault", present), ("without a fault", ~present)):
+        if m.any():
+            kk, nn = int(success[m].sum()), int(m.sum())
+            conditional[label] = {"runs": nn, "successes": kk, "success_rate": kk / nn,
+                                  "success_rate_wilson95": list(wilson_interval(kk, nn))}
+    conv = convergence(cols["run_id"], success)
+    step = max(1, n // 200)
+    extra = {"final_error_m_interval95": percentile_intervals(err[ok]),
+             "fuel_total_Ns_interval95": percentile_intervals(fuel[ok]),
+             "failure_categories": failure_categories(cols, success, specs), "conditional": conditional,
+             "convergence": {k: v[step - 1::step] for k, v in conv.items()},
+             "code_versions": sorted({v for v in cols.get("code_version", []) if v}),
+             "plan_hashes": sorted({v for v in cols.get("plan_hash", []) if v})}
+    if swept:
+        extra["sweep"] = swept
+        extra["envelope"] = envelope(cols, success, swept)
     return {"campaign": meta.get("name"), "runs": n, "status_counts": counts, "capture_tolerance_m": tol,
             "final_error_metric": metric, "successes": k, "success_rate": k / n if n else math.nan,
             "success_rate_wilson95": [lo, hi], "final_error_m": percentiles(err[ok]), "fuel_total_Ns": percentiles(
                 fuel[ok]), "fuel_per_thruster_P50_Ns": {t: percentiles(np.array(cols[f"fuel_{t}"], float)[ok])["P50"]
                                                         for t in ("F_Bx", "F_Bz", "F_M")},
             "sensitivity_ranking_by": "failure_information" if by_failures else "abs_spearman_rho_final_error",
-            "sensitivity": sens, "worst_runs": worst, "dispersions": meta.get("dispersions", {})}
+            "sensitivity": sens, "worst_runs": worst, "dispersions": meta.get("dispersions", {}), **extra}
 
 
 def format_report(rep: dict) -> str:
@@ -191,6 +201,13 @@ def format_report(rep: dict) -> str:
              f"(Wilson 95 %: {lo * 100:.2f} - {hi * 100:.2f} %)",
              f"final error [m]: P50 {fe['P50']:.4g}, P95 {fe['P95']:.4g}, P99 {fe['P99']:.4g}",
              f"fuel [N s]: P50 {fu['P50']:.4g}, P95 {fu['P95']:.4g}, P99 {fu['P99']:.4g}",
+             "percentile 95 % intervals (order statistics): " + ", ".join(
+                 f"{k} {q}: [{v[0]:.4g}, {v[1]:.4g}]" for k, key in (("error", "final_error_m_interval95"),
+                                                                 ("fuel", "fuel_total_Ns_interval95"))
+                 for q, v in rep.get(key, {}).items()),
+             "misses by category: " + ", ".join(
+                 f"{c['category']} {c['misses']} (rule met by {c['runs_meeting_rule']} runs, "
+                 f"{c['misses_among_them']} of them miss)" for c in rep.get("failure_categories", []) if c["misses"]),
              f"sensitivity ({rep['sensitivity_ranking_by']}):"]
     for s in rep["sensitivity"][:8]:
         sig = ""
@@ -214,22 +231,44 @@ def add_arguments(p) -> None:
 
 def command(args) -> int:
     """`tsr-campaign report` with parsed arguments."""
+    from tsr_msgs_py.cli_checks import UsageError, check_out_dir
+
     from .campaign_figures import figures
     from .campaign_store import read_results
 
+    problems: list[str] = []
     try:
-        if args.tolerance is not None and not args.tolerance > 0:
-            raise CampaignError(f"--tolerance {args.tolerance} must be > 0")
-        table = read_results(args.results)
+        if args.tolerance is not None and not (args.tolerance > 0 and math.isfinite(args.tolerance)):
+            raise CampaignError(f"--tolerance {args.tolerance} must be a finite number > 0")
+        out = args.out or args.results.resolve().parent / "report"
+        try:
+            check_out_dir(out)
+        except UsageError as exc:
+            raise CampaignError(str(exc)) from None
+        table = read_results(args.results, problems)
         if table.num_rows == 0:
             raise CampaignError(f"{args.results}: no rows")
     except CampaignError as exc:
         print(f"tsr-campaign report: {exc}", file=sys.stderr)
         return 2
+    if problems:
+        print(f"tsr-campaign report: ignored: {'; '.join(problems)[:400]}", file=sys.stderr)
     rep = analyse(table, args.tolerance)
-    out = args.out or args.results.resolve().parent / "report"
+    rep["ignored"] = problems
+    beside = args.results.resolve().parent if args.results.is_dir() else None
+    if beside is not None and (beside / "nominal.json").is_file():
+        try:
+            rep["nominal"] = json.loads((beside / "nominal.json").read_text())
+        except ValueError:
+            pass
+    from .campaign_html import write_html
+
     rep["figures"] = figures(table, rep, out)
+    rep["html"] = str(out / "report.html")
     (out / "report.json").write_text(json.dumps(rep, indent=1, default=str))
+    source = beside / "campaign.yaml" if beside is not None else None
+    write_html(rep, rep["figures"], out / "report.html",
+               source.read_text(errors="replace") if source and source.is_file() else None)
     print(json.dumps(rep, default=str) if args.json else format_report(rep) + f"\nreport and figures in {out}")
     return 0
 

@@ -21,15 +21,16 @@ from . import campaign_file
 from .campaign_store import METRIC_COLUMNS
 
 
-def load_campaign(path, runs_override: int | None = None) -> Campaign:
+def load_campaign(path, runs_override: int | None = None, pinned_plan: Path | None = None) -> Campaign:
     """A campaign file, parsed and checked buildable (CampaignError otherwise)."""
-    c = campaign_file.load_campaign(path, runs_override)
+    c = campaign_file.load_campaign(path, runs_override, pinned_plan)
     check_buildable(c)
     return c
 
 
-def parse_campaign(data, text: str = "", default_name: str = "campaign", runs_override: int | None = None) -> Campaign:
-    c = campaign_file.parse_campaign(data, text, default_name, runs_override)
+def parse_campaign(data, text: str = "", default_name: str = "campaign", runs_override: int | None = None,
+                   base_dir: Path | None = None) -> Campaign:
+    c = campaign_file.parse_campaign(data, text, default_name, runs_override, base_dir)
     check_buildable(c)
     return c
 
@@ -47,12 +48,19 @@ def check_buildable(c: Campaign) -> None:
         if q.param is not None and q.param not in known:
             raise CampaignError(f"dispersion {d.name} sets plant parameter {q.param!r}, which this build's plant "
                                 f"does not have (needs the truth plant)")
-    cfg = loop_config(c, {d.name: nominal_value(d) for d in c.dispersions}, 0)
-    try:
-        core_loop.build_plant(cfg.plant, 1.0)
-        core_loop.build_tracker(cfg.controller, None)
-    except (ValueError, TypeError, KeyError) as exc:
-        raise CampaignError(f"invalid plant or controller settings: {exc}") from None
+    from .campaign_dispersions import sweep_point
+
+    points = max(1, c.runs // c.runs_per_point) if c.sweep else 1
+    for point in sorted({0, points - 1}):  # the nominal run at the first and the last sweep point
+        values = {d.name: nominal_value(d) for d in c.dispersions}
+        values.update(sweep_point(c.sweep, point))
+        cfg = loop_config(c, values, 0)
+        try:
+            core_loop.build_plant(cfg.plant, 1.0)
+            core_loop.build_tracker(cfg.controller, None)
+        except (ValueError, TypeError, KeyError) as exc:
+            where = f" at sweep point {sweep_point(c.sweep, point)}" if c.sweep else ""
+            raise CampaignError(f"invalid plant or controller settings{where}: {exc}") from None
 
 
 
@@ -96,8 +104,31 @@ def plan_spec(c: Campaign):
     return core_loop.PlanSpec(model=c.plan_model, tf_s=c.tf_s, min_tension_N=c.min_tension_N)
 
 
-def run_one(payload: dict, run_id: int, trajectory) -> dict:
-    """One run as a results row. Never raises: an exception is a row with status 'failed' and the reason."""
+def plan_file_name(c: Campaign) -> str:
+    """Name of the plan in DIR/plans/: the pinned plan by its content, else by the planner spec's key."""
+    return f"plan-pinned-{c.plan_sha256[:16]}.npz" if c.plan_file else f"plan-{plan_spec(c).key()}.npz"
+
+
+def campaign_plan(c: Campaign):
+    """The plan the runs fly: the pinned file (read as tsr-sil --plan reads it, the wire form), or the nominal
+    plan solved here (cached by its spec)."""
+    from . import core_loop
+
+    if not c.plan_file:
+        return core_loop.plan(plan_spec(c))
+    from tsr_msgs_py.views import Trajectory, ValidationError
+
+    if campaign_file.file_sha256(Path(c.plan_file)) != c.plan_sha256:
+        raise CampaignError(f"plan {c.plan_file} changed since the campaign file was read")
+    try:
+        return core_loop.wire_trajectory(Trajectory.load(c.plan_file))
+    except (ValidationError, OSError, ValueError) as exc:
+        raise CampaignError(f"plan {c.plan_file}: not a plan file ({' '.join(str(exc).split())[:80]})") from None
+
+
+def run_one(payload: dict, run_id: int, trajectory, nominal: bool = False) -> dict:
+    """One run as a results row. Never raises: an exception is a row with status 'failed' and the reason.
+    `nominal`: the campaign's configuration without any dispersion (seed 0), the report's reference run."""
     from . import core_loop
 
     w0, c0 = time.perf_counter(), time.process_time()
@@ -105,12 +136,15 @@ def run_one(payload: dict, run_id: int, trajectory) -> dict:
     row = {k: math.nan for k in METRIC_COLUMNS}
     row.update(run_id=int(run_id), seed=0, steps=0, dropped_commands=0, status="failed", reason="")
     try:
-        seed, values = sample_run(c, run_id)
+        seed, values = (0, {}) if nominal else sample_run(c, run_id)
         row["seed"] = seed
         for name, v in values.items():
             row[f"d_{name}"] = v
         cfg = loop_config(c, values, seed)
         res = core_loop.fly(cfg, trajectory, record_y=False)
+        every = int(payload.get("trace_every", 0)) if isinstance(payload, dict) else 0
+        if every > 0:
+            row["_trace"] = run_trace(res, cfg, c.plant_model, every)
         d = float(cfg.plant.get("d", core_loop.plant_defaults()["d"]))
         s = core_loop.summarize(res, trajectory, d)
         row["status"], row["reason"], row["steps"] = s["status"], s["reason"], int(s["steps"])
@@ -132,10 +166,43 @@ def run_one(payload: dict, run_id: int, trajectory) -> dict:
                 row["status"], row["reason"] = "diverged", "non-finite final error or fuel"
     except Exception as exc:  # noqa: BLE001  (a run that raises is a row, never a crashed campaign)
         row["status"], row["reason"] = "failed", f"{type(exc).__name__}: {exc}"[:500]
+    extra = payload if isinstance(payload, dict) else {}
+    row["plan_hash"], row["code_version"] = extra.get("plan_hash"), extra.get("code_version")
     row["wall_s"] = time.perf_counter() - w0
     row["cpu_s"] = time.process_time() - c0
     row["worker"] = f"{os.uname().nodename}:{os.getpid()}"
     return row
+
+
+TRACE_STATES = ("l", "l_dot", "theta", "theta_dot", "phi", "phi_dot")
+TRACE_INPUTS = ("l_ddot0", "F_Bx", "F_Bz", "F_M")
+
+
+def run_trace(res, cfg, variant: str, every: int) -> dict:
+    """A run's time series, every `every`-th control period, float32 (0.1 mm at 1.4 km): the true states, the
+    commands the plant held, the inputs applied after actuators and saturation, and the tether tension at C of
+    the coupled model (Newton's law for the robot with the run's physical parameters; the truth plant's own
+    tension is in its row's min_tension_N)."""
+    from tsr_plant import model
+
+    defaults = model.Params()
+    p = model.Params(**{k: float(cfg.plant.get(k, getattr(defaults, k))) for k in ("m_B", "I_B", "mu", "d")})
+    n = res.applied.shape[0]
+    k = np.arange(0, res.t.shape[0], every)
+    trace = {"t": res.t[k]}
+    for i, name in enumerate(TRACE_STATES):
+        trace[name] = res.x[k, i]
+    ku = k[k < n]
+    for i, name in enumerate(TRACE_INPUTS):
+        trace[f"cmd_{name}"] = res.commanded[ku, i]
+        trace[f"u_{name}"] = res.applied[ku, i]
+    tension = np.full(ku.shape, np.nan)
+    if ku.size:
+        f = model.tether_force(variant if variant in model.VARIANTS else "coupled").map(int(ku.size))
+        out = np.asarray(f(res.x[ku].T, res.applied[ku].T, np.tile(p.vector().reshape(-1, 1), (1, ku.size))))
+        tension = out[0]
+    trace["tension_C_N"] = tension
+    return {name: np.asarray(v, dtype=np.float32) for name, v in trace.items()}
 
 
 def _plan_error(trajectory, t: float, x) -> float:
@@ -146,7 +213,57 @@ def _plan_error(trajectory, t: float, x) -> float:
 
 
 def run_chunk(payload: dict, run_ids: list, trajectory) -> list:
+    """The rows of some runs, on a worker that runs the client's code and has its plan (RuntimeError otherwise:
+    the runs stay outstanding, never rows)."""
+    expected = payload.get("code_version")
+    here = code_version()
+    if expected is not None and here != expected:
+        raise RuntimeError(f"worker {os.uname().nodename}:{os.getpid()} runs code {here}, the campaign {expected}")
+    if payload.get("plan_hash") is not None and plan_hash(trajectory) != payload["plan_hash"]:
+        raise RuntimeError(f"worker {os.uname().nodename}:{os.getpid()} holds another plan")
     return [run_one(payload, i, trajectory) for i in run_ids]
+
+
+_VERSION_CACHE: dict = {}
+
+
+def code_version() -> str:
+    """What the runs' numbers depend on besides the inputs: the source of the five packages (every .py file)
+    and the versions of Python, numpy and CasADi, as 'tsr-sil-<16 hex>' (cached per process)."""
+    if "v" not in _VERSION_CACHE:
+        import hashlib
+        import platform
+
+        import casadi
+        import tsr_controller
+        import tsr_msgs_py
+        import tsr_planner
+        import tsr_plant
+        import tsr_sil
+
+        h = hashlib.sha256(f"python {platform.python_version()} numpy {np.__version__} casadi {casadi.__version__}"
+                           .encode())
+        for pkg in (tsr_msgs_py, tsr_plant, tsr_planner, tsr_controller, tsr_sil):
+            root = Path(pkg.__file__).parent
+            for path in sorted(root.rglob("*.py")):
+                h.update(str(path.relative_to(root.parent)).encode())
+                h.update(path.read_bytes())
+        _VERSION_CACHE["v"] = "tsr-sil-" + h.hexdigest()[:16]
+    return _VERSION_CACHE["v"]
+
+
+def plan_hash(trajectory) -> str:
+    """SHA-256 (16 hex) of a plan's arrays as flown (times, states, inputs, rates, start time): two plans with
+    the same hash are the same numbers."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for a in (trajectory.t, trajectory.x, trajectory.u, trajectory.xdot, np.array(trajectory.start_time)):
+        if a is not None:
+            a = np.ascontiguousarray(np.asarray(a, dtype=float))
+            h.update(str(a.shape).encode())
+            h.update(a.tobytes())
+    return h.hexdigest()[:16]
 
 
 
@@ -214,15 +331,11 @@ def replay(c: Campaign, out: Path, run_id: int, bag: Path | None, as_json: bool)
 
     if not 0 <= run_id < c.runs:
         raise CampaignError(f"run id {run_id} outside 0..{c.runs - 1}")
-    plans = sorted((out / "plans").glob("plan-*.npz")) if (out / "plans").is_dir() else []
-    key = plan_spec(c).key()
-    plan_path = out / "plans" / f"plan-{key}.npz"
+    plan_path = out / "plans" / plan_file_name(c)
     if not plan_path.exists():
-        from . import core_loop
-        traj = core_loop.plan(plan_spec(c))
+        traj = campaign_plan(c)
         plan_path.parent.mkdir(parents=True, exist_ok=True)
         traj.save(plan_path)
-    del plans
     argv = replay_argv(c, run_id, plan_path, bag, as_json)
     if any(a == "--plant-param" for a in argv) and not sil_has_plant_param():
         raise CampaignError("replay needs tsr-sil --plant-param (not in this build) to pass the dispersed values: "
