@@ -88,14 +88,19 @@ def bench_campaign(runs: int, workers_list, name: str):
             c = campaign.load_campaign(shipped, runs)
             la = load()
             t0 = time.monotonic()
-            s = campaign.execute(c, out / "o", workers=workers, scheduler=None, resume=False, quiet=True)
+            s = campaign.execute(c, out / "o", workers=workers, scheduler=None, resume=False, quiet=True,
+                                 dashboard=False)
             total = time.monotonic() - t0
+            cpu = campaign.read_results(out / "o" / campaign.RESULTS_DIR).column("cpu_s").to_pylist()
         finally:
             shutil.rmtree(out, ignore_errors=True)
         results[workers] = s
         emit(bench=name, runs=runs, workers=workers, load_avg_1min=la, total_wall_s=round(total, 1),
              setup_wall_s=round(s["setup_wall_s"], 1), runs_wall_s=round(s["runs_wall_s"], 1),
-             runs_per_s=round(s["runs_per_s"], 2), status=s["status_counts"])
+             runs_per_s=round(s["runs_per_s"], 2), cpu_s_per_run=spread(cpu, 1, 3),
+             runs_per_cpu_s=round(len(cpu) / sum(cpu), 2), load_avg_1min_end=load(), status=s["status_counts"],
+             estimate={k: s["estimate"][k] for k in ("captured", "missed", "failed")},
+             note="runs_per_cpu_s: runs per second of one core's CPU time (less sensitive to a shared machine)")
     if 1 in results and 2 in results:
         emit(bench=name + "_speedup", runs=runs,
              speedup_2_vs_1=round(results[2]["runs_per_s"] / results[1]["runs_per_s"], 2), target=1.7,
