@@ -209,6 +209,11 @@ def format_report(rep: dict) -> str:
                  f"{c['category']} {c['misses']} (rule met by {c['runs_meeting_rule']} runs, "
                  f"{c['misses_among_them']} of them miss)" for c in rep.get("failure_categories", []) if c["misses"]),
              f"sensitivity ({rep['sensitivity_ranking_by']}):"]
+    if rep.get("envelope"):
+        lines[-1:-1] = ["envelope (capture rate per sweep point, Wilson 95 %): " + "; ".join(
+            f"{', '.join(f'{k}={v:g}' if isinstance(v, float) else f'{k}={v}' for k, v in e['point'].items())}: "
+            f"{e['captured']}/{e['runs']} = {e['capture_rate'] * 100:.1f} % ({e['wilson95'][0] * 100:.1f}-"
+            f"{e['wilson95'][1] * 100:.1f} %)" for e in rep["envelope"])]
     for s in rep["sensitivity"][:8]:
         sig = ""
         if "p_value" in s:
