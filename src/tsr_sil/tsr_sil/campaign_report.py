@@ -14,7 +14,6 @@ final error, fuel histogram, final error against each dispersed quantity, the se
 """
 from __future__ import annotations
 
-import argparse
 
 from tsr_msgs_py.cli_checks import OneLineParser  # errors: one stderr line, exit 2
 import json
@@ -24,20 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-Z95 = 1.959963984540054
+from .campaign_dispersions import CampaignError
+from .campaign_stats import (FAULT_QUANTITIES, Z95, applies, convergence, envelope, failure_categories, fault_present,  # noqa: F401
+                             percentile_intervals, wilson_interval)
 
-
-def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion."""
-    if n <= 0:
-        return (math.nan, math.nan)
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    lo, hi = centre - half, centre + half
-    # the ends are exactly 0 / 1 when every run failed / succeeded (the formula gives them up to rounding)
-    return (0.0 if successes == 0 else max(0.0, lo), 1.0 if successes == n else min(1.0, hi))
 
 
 def percentiles(values, qs=(50, 95, 99)) -> dict:
@@ -130,18 +119,21 @@ def analyse(table, tolerance: float | None = None) -> dict:
     fuel = np.array(cols["fuel_total"], dtype=float)
     disp = [c[2:] for c in table.column_names if c.startswith("d_")]
     failed = ~success
+    specs = meta.get("dispersion_specs", {})
+    swept = list(meta.get("sweep", []))
     sens = []
     for name in disp:
         vals = cols[f"d_{name}"]
-        distinct = {v for v in vals if v is not None}
-        if len(distinct) <= 1:
-            continue
-        idx = [i for i, v in enumerate(vals) if v is not None]
+        where = applies(name, cols, n)  # the fault's value and timing: over the faulted runs only
+        idx = [i for i, v in enumerate(vals) if v is not None and where[i]]
         v_sel = [vals[i] for i in idx]
+        if len(set(v_sel)) <= 1 or name in swept:
+            continue
         info = failure_information(v_sel, failed[idx])
         numeric = not any(isinstance(v, str) for v in v_sel)
         rho = spearman(v_sel, err[idx]) if numeric else 0.0
-        entry = {"name": name, "failure_information": info, "spearman_rho_final_error": rho}
+        entry = {"name": name, "failure_information": info, "spearman_rho_final_error": rho, "over_runs": len(idx),
+                 "over": "runs with a fault" if len(idx) < n and name in FAULT_QUANTITIES else "all runs"}
         labels, edges = _bins(v_sel, len(v_sel))
         rates = []
         for b in range(int(labels.max()) + 1):
@@ -162,7 +154,8 @@ def analyse(table, tolerance: float | None = None) -> dict:
         # (G = 2 n MI_plug-in ~ chi^2 with B - 1 degrees of freedom), Bonferroni over the quantities ranked
         for e in sens:
             vals = cols[f"d_{e['name']}"]
-            sel = [i for i, v in enumerate(vals) if v is not None]
+            where = applies(e["name"], cols, n)
+            sel = [i for i, v in enumerate(vals) if v is not None and where[i]]
             e["p_value"] = independence_p_value([vals[i] for i in sel], failed[sel])
             e["significant"] = bool(e["p_value"] < 0.05 / len(sens))
     order = sorted(range(n), key=lambda i: (status[i] == "ok", -(err[i] if np.isfinite(err[i]) else math.inf)))
@@ -172,97 +165,31 @@ def analyse(table, tolerance: float | None = None) -> dict:
                       "reason": cols["reason"][i], metric: float(err[i]), "fuel_total": float(fuel[i]),
                       "dispersed": {d: cols[f"d_{d}"][i] for d in disp}})
     counts = {s: int((status == s).sum()) for s in sorted(set(status))}
+    present = fault_present(cols, n)
+    conditional = {}
+    for label, m in (("with a fault", present), ("without a fault", ~present)):
+        if m.any():
+            kk, nn = int(success[m].sum()), int(m.sum())
+            conditional[label] = {"runs": nn, "successes": kk, "success_rate": kk / nn,
+                                  "success_rate_wilson95": list(wilson_interval(kk, nn))}
+    conv = convergence(cols["run_id"], success)
+    step = max(1, n // 200)
+    extra = {"final_error_m_interval95": percentile_intervals(err[ok]),
+             "fuel_total_Ns_interval95": percentile_intervals(fuel[ok]),
+             "failure_categories": failure_categories(cols, success, specs), "conditional": conditional,
+             "convergence": {k: v[step - 1::step] for k, v in conv.items()},
+             "code_versions": sorted({v for v in cols.get("code_version", []) if v}),
+             "plan_hashes": sorted({v for v in cols.get("plan_hash", []) if v})}
+    if swept:
+        extra["sweep"] = swept
+        extra["envelope"] = envelope(cols, success, swept)
     return {"campaign": meta.get("name"), "runs": n, "status_counts": counts, "capture_tolerance_m": tol,
             "final_error_metric": metric, "successes": k, "success_rate": k / n if n else math.nan,
             "success_rate_wilson95": [lo, hi], "final_error_m": percentiles(err[ok]), "fuel_total_Ns": percentiles(
                 fuel[ok]), "fuel_per_thruster_P50_Ns": {t: percentiles(np.array(cols[f"fuel_{t}"], float)[ok])["P50"]
                                                         for t in ("F_Bx", "F_Bz", "F_M")},
             "sensitivity_ranking_by": "failure_information" if by_failures else "abs_spearman_rho_final_error",
-            "sensitivity": sens, "worst_runs": worst, "dispersions": meta.get("dispersions", {})}
-
-
-def figures(table, rep: dict, out: Path) -> list[str]:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    out.mkdir(parents=True, exist_ok=True)
-    metric, tol = rep["final_error_metric"], rep["capture_tolerance_m"]
-    status = np.array(table.column("status").to_pylist(), dtype=object)
-    err = np.array(table.column(metric).to_pylist(), dtype=float)
-    ok = (status == "ok") & np.isfinite(err)
-    fuel = np.array(table.column("fuel_total").to_pylist(), dtype=float)
-    files = []
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    e = np.sort(err[ok])
-    if e.size:
-        ax.step(np.maximum(e, 1e-6), np.arange(1, e.size + 1) / table.num_rows, where="post")
-    ax.axvline(tol, color="r", ls="--", label=f"capture tolerance {tol:g} m")
-    ax.set_xscale("log")
-    ax.set_xlabel(f"{metric} [m]")
-    ax.set_ylabel("fraction of runs")
-    ax.set_title(f"CDF of the final error ({rep['runs']} runs, {rep['success_rate'] * 100:.1f} % success)")
-    ax.legend()
-    ax.grid(True, which="both", alpha=0.3)
-    files.append(_save(fig, out / "final_error_cdf.png"))
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.hist(fuel[ok & np.isfinite(fuel)], bins=40)
-    ax.set_xlabel("fuel: sum of integral |F| dt [N s]")
-    ax.set_ylabel("runs")
-    ax.set_title("fuel")
-    files.append(_save(fig, out / "fuel_hist.png"))
-
-    disp = [c[2:] for c in table.column_names if c.startswith("d_")]
-    disp = [d for d in disp if len({v for v in table.column(f"d_{d}").to_pylist()}) > 1]
-    if disp:
-        ncol = min(4, len(disp))
-        nrow = math.ceil(len(disp) / ncol)
-        fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.6 * nrow), squeeze=False)
-        for ax, d in zip(axes.ravel(), disp):
-            vals = table.column(f"d_{d}").to_pylist()
-            if any(isinstance(v, str) for v in vals):
-                cats = sorted({str(v) for v in vals})
-                x = np.array([cats.index(str(v)) for v in vals], dtype=float)
-                ax.set_xticks(range(len(cats)), cats)
-            else:
-                x = np.array(vals, dtype=float)
-            y = np.where(np.isfinite(err), np.maximum(err, 1e-6), np.nan)
-            ax.scatter(x[ok], y[ok], s=4, alpha=0.5)
-            bad = ~ok
-            if bad.any():
-                ax.scatter(x[bad], np.full(bad.sum(), np.nanmax(y) if np.isfinite(y).any() else 1.0), s=8, c="r",
-                           marker="x", label="failed/diverged")
-            ax.axhline(tol, color="r", ls="--", lw=0.8)
-            ax.set_yscale("log")
-            ax.set_xlabel(d, fontsize=8)
-            ax.tick_params(labelsize=7)
-        for ax in axes.ravel()[len(disp):]:
-            ax.axis("off")
-        fig.suptitle(f"{metric} [m] against each dispersed quantity (x: failed or diverged)")
-        fig.tight_layout(rect=(0, 0, 1, 0.97))
-        files.append(_save(fig, out / "final_error_scatter.png", layout=False))
-
-    sens = rep["sensitivity"]
-    if sens:
-        fig, ax = plt.subplots(figsize=(6, 0.35 * len(sens) + 1.2))
-        names = [s["name"] for s in sens][::-1]
-        ax.barh(names, [s["score"] for s in sens][::-1])
-        ax.set_xlabel("share of failure entropy explained" if rep["sensitivity_ranking_by"] == "failure_information"
-                      else "|Spearman rho| with the final error")
-        ax.set_title("sensitivity ranking")
-        files.append(_save(fig, out / "sensitivity.png"))
-    return files
-
-
-def _save(fig, path: Path, layout: bool = True) -> str:
-    if layout:
-        fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    import matplotlib.pyplot as plt
-    plt.close(fig)
-    return str(path)
+            "sensitivity": sens, "worst_runs": worst, "dispersions": meta.get("dispersions", {}), **extra}
 
 
 def format_report(rep: dict) -> str:
@@ -274,7 +201,19 @@ def format_report(rep: dict) -> str:
              f"(Wilson 95 %: {lo * 100:.2f} - {hi * 100:.2f} %)",
              f"final error [m]: P50 {fe['P50']:.4g}, P95 {fe['P95']:.4g}, P99 {fe['P99']:.4g}",
              f"fuel [N s]: P50 {fu['P50']:.4g}, P95 {fu['P95']:.4g}, P99 {fu['P99']:.4g}",
+             "percentile 95 % intervals (order statistics): " + ", ".join(
+                 f"{k} {q}: [{v[0]:.4g}, {v[1]:.4g}]" for k, key in (("error", "final_error_m_interval95"),
+                                                                 ("fuel", "fuel_total_Ns_interval95"))
+                 for q, v in rep.get(key, {}).items()),
+             "misses by category: " + ", ".join(
+                 f"{c['category']} {c['misses']} (rule met by {c['runs_meeting_rule']} runs, "
+                 f"{c['misses_among_them']} of them miss)" for c in rep.get("failure_categories", []) if c["misses"]),
              f"sensitivity ({rep['sensitivity_ranking_by']}):"]
+    if rep.get("envelope"):
+        lines[-1:-1] = ["envelope (capture rate per sweep point, Wilson 95 %): " + "; ".join(
+            f"{', '.join(f'{k}={v:g}' if isinstance(v, float) else f'{k}={v}' for k, v in e['point'].items())}: "
+            f"{e['captured']}/{e['runs']} = {e['capture_rate'] * 100:.1f} % ({e['wilson95'][0] * 100:.1f}-"
+            f"{e['wilson95'][1] * 100:.1f} %)" for e in rep["envelope"])]
     for s in rep["sensitivity"][:8]:
         sig = ""
         if "p_value" in s:
@@ -287,28 +226,60 @@ def format_report(rep: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    from .campaign import CampaignError, read_results
-
-    p = OneLineParser(prog="tsr-campaign report", description="campaign statistics and figures")
+def add_arguments(p) -> None:
     p.add_argument("results", type=Path, help="results.parquet (directory of parts, or one file)")
     p.add_argument("--out", type=Path, default=None, help="where report.json and the PNGs go "
                    "(default: report/ beside the results)")
     p.add_argument("--tolerance", type=float, default=None, help="capture tolerance [m] (default: the campaign's)")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
-    args = p.parse_args(argv)
+
+
+def command(args) -> int:
+    """`tsr-campaign report` with parsed arguments."""
+    from tsr_msgs_py.cli_checks import UsageError, check_out_dir
+
+    from .campaign_figures import figures
+    from .campaign_store import read_results
+
+    problems: list[str] = []
     try:
-        if args.tolerance is not None and not args.tolerance > 0:
-            raise CampaignError(f"--tolerance {args.tolerance} must be > 0")
-        table = read_results(args.results)
+        if args.tolerance is not None and not (args.tolerance > 0 and math.isfinite(args.tolerance)):
+            raise CampaignError(f"--tolerance {args.tolerance} must be a finite number > 0")
+        out = args.out or args.results.resolve().parent / "report"
+        try:
+            check_out_dir(out)
+        except UsageError as exc:
+            raise CampaignError(str(exc)) from None
+        table = read_results(args.results, problems)
         if table.num_rows == 0:
             raise CampaignError(f"{args.results}: no rows")
     except CampaignError as exc:
         print(f"tsr-campaign report: {exc}", file=sys.stderr)
         return 2
+    if problems:
+        print(f"tsr-campaign report: ignored: {'; '.join(problems)[:400]}", file=sys.stderr)
     rep = analyse(table, args.tolerance)
-    out = args.out or args.results.resolve().parent / "report"
+    rep["ignored"] = problems
+    beside = args.results.resolve().parent if args.results.is_dir() else None
+    if beside is not None and (beside / "nominal.json").is_file():
+        try:
+            rep["nominal"] = json.loads((beside / "nominal.json").read_text())
+        except ValueError:
+            pass
+    from .campaign_html import write_html
+
     rep["figures"] = figures(table, rep, out)
+    rep["html"] = str(out / "report.html")
     (out / "report.json").write_text(json.dumps(rep, indent=1, default=str))
+    source = beside / "campaign.yaml" if beside is not None else None
+    write_html(rep, rep["figures"], out / "report.html",
+               source.read_text(errors="replace") if source and source.is_file() else None)
     print(json.dumps(rep, default=str) if args.json else format_report(rep) + f"\nreport and figures in {out}")
     return 0
+
+
+def main(argv=None) -> int:
+    """`tsr-campaign report ARGS` (the same as the subcommand)."""
+    p = OneLineParser(prog="tsr-campaign report", description="campaign statistics and figures")
+    add_arguments(p)
+    return command(p.parse_args(argv))
