@@ -20,8 +20,8 @@ import numpy as np
 from tsr_plant import model as tsr_model
 
 from . import models as planner_models
+from .problem import CONTROL_PERIOD_S
 
-CONTROL_PERIOD_S = 0.1  # tsr_controller.controller_node's control_period_s default
 C_MISS_TARGET_M = 1e-3
 PHI_EXCESS_TARGET_DEG = 0.01
 

@@ -24,6 +24,7 @@ from .mesh import Mesh, control_switches, refine_mesh, relative_error_scale
 from .problem import PlannerConfig, _state, check_boundary_conditions, nlp_bounds, nlp_parameters
 from .solution import CollocationSolution, _trajectory, dense_trajectory, node_tensions
 from .transcription import INPUT_SCALE, STATE_SCALE, TENSION_SCALE, Transcription
+from .zoh_planner import ZohSolution, plan_zoh
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _IPOPT_REASONS = {
@@ -159,6 +160,8 @@ class PlanResult:
         the solution changes fast (the first seconds, bound junctions of phi)."""
         if not self.ok:
             raise RuntimeError(f"no trajectory: {self.reason}")
+        if isinstance(self.solution, ZohSolution):  # ticks and period midpoints: the held controls exactly
+            return self.solution.dense(self.config, self.trajectory.info, start_time)
         return dense_trajectory(self.solution, self.config, dt, self.trajectory.info, start_time)
 
 
@@ -246,6 +249,8 @@ class Planner:
         request = self._request(x0, tf, warm, t_offset)
         if isinstance(request, str):
             return _failure(cfg, request, t0=t0)
+        if cfg.transcription == "zoh":
+            return plan_zoh(self, request, t0)
         if cfg.cost == "fuel" and request.warm is None:
             return self._fuel_by_continuation(request, t0)
         run = _Refinement(request, deadline=t0 + cfg.max_wall_time_s,
@@ -310,7 +315,8 @@ class Planner:
         reason = check_boundary_conditions(cfg, x0, xf, None if cfg.free_tf else tf_fixed)
         if reason:
             return "infeasible request: " + reason
-        warm_ok = warm is not None and warm.ok and warm.warm_data is not None and warm.solution is not None
+        warm_ok = warm is not None and warm.ok and warm.warm_data is not None and warm.solution is not None and (
+            isinstance(warm.solution, ZohSolution) == (cfg.transcription == "zoh"))  # a plan of the same kind
         return _Request(x0, xf, tf_fixed, warm if warm_ok else None, t_offset)
 
     def _first_mesh(self, request: _Request) -> Mesh:

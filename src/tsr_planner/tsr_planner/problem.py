@@ -49,6 +49,12 @@ DEFAULT_TF_S = 230.0
 # the planner's behaviour before the speed options (docs/planner.md "Speed"): PlannerConfig.reference()
 REFERENCE_SETTINGS = {"reuse_mesh": False, "refine_bound_push": 1e-5}
 COST_KINDS = ("energy", "fuel")
+TRANSCRIPTIONS = ("lgr", "zoh")
+ZOH_SOLVERS = ("ipopt", "fatrop")
+# The controller's control period: it holds each command this long (tsr_controller.controller_node's
+# control_period_s default, tsr_plant's PlantConfig.control_period_s). The planner's one copy: the ZOH
+# transcription's grid and accuracy.resimulate's hold.
+CONTROL_PERIOD_S = 0.1
 
 
 # -------------------------------------------------------------------------------------------- config
@@ -83,6 +89,15 @@ class PlannerConfig:
     """All settings of the approach OCP. SI units; angles in rad. Validated on construction."""
 
     model: str = "coupled"  # "coupled" | "chapter" | "rod" (or a name from models.register)
+    # "lgr": Legendre-Gauss-Radau collocation with hp refinement (the accuracy reference); "zoh": controls held over
+    # each control period, as the controller applies them, state by RK4 inside the period (zoh.py, docs/planner.md)
+    transcription: str = "lgr"
+    control_period_s: float = CONTROL_PERIOD_S  # zoh: the hold [s]
+    zoh_substeps: int = 2  # zoh: RK4 steps per control period
+    zoh_tolerance: float = 1e-3  # zoh: largest accepted relative state error of one period's integration (step
+    # doubling); 2 substeps: 5.9e-4, in the first period (l = 1 m), flown C miss 2e-5 m (docs/planner.md)
+    zoh_solver: str = "ipopt"  # zoh: "ipopt" (MUMPS) or "fatrop" (stage-structured interior point)
+    zoh_compile: bool = True  # zoh: compile the stage derivatives to C (codegen.py); false: casadi's interpreter
     # objective: "energy" = int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt (the chapter's eq. 5.31, default);
     # "fuel" = int (|F_Bx| + |F_Bz| + |F_M|) dt, |F| smoothed as sqrt(F^2 + delta^2) - delta, delta = fuel_smoothing_N
     cost: str = "energy"
@@ -141,6 +156,10 @@ class PlannerConfig:
             raise PlannerConfigError(f"model={self.model!r}: choose one of {planner_models.variants()}")
         if self.cost not in COST_KINDS:
             raise PlannerConfigError(f"cost={self.cost!r}: choose one of {COST_KINDS}")
+        if self.transcription not in TRANSCRIPTIONS:
+            raise PlannerConfigError(f"transcription={self.transcription!r}: choose one of {TRANSCRIPTIONS}")
+        if self.zoh_solver not in ZOH_SOLVERS:
+            raise PlannerConfigError(f"zoh_solver={self.zoh_solver!r}: choose one of {ZOH_SOLVERS}")
         if not isinstance(self.params, tsr_model.Params):
             raise PlannerConfigError("params must be a tsr_plant.model.Params")
         object.__setattr__(self, "x0", _state("x0 (initial state)", self.x0))
@@ -151,14 +170,15 @@ class PlannerConfig:
                      "min_tether_length_m", "tf_s", "tf_min_s", "tf_max_s", "time_weight", "deploy_reg_weight",
                      "deploy_reg_ref", "mesh_grading", "refine_safety", "refine_ipopt_tol", "replan_ipopt_tol",
                      "replan_tolerance_factor", "replan_blend_s", "mesh_tolerance", "ipopt_tol", "max_wall_time_s",
-                     "cost_scale", "refine_bound_push", "fuel_smoothing_N", "switch_resolution_s"):
+                     "cost_scale", "refine_bound_push", "fuel_smoothing_N", "switch_resolution_s", "control_period_s",
+                     "zoh_tolerance"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         if self.max_refinements is None:
             object.__setattr__(self, "max_refinements", 20 if self.cost == "fuel" else 10)
         if self.max_intervals is None:
             object.__setattr__(self, "max_intervals", 400 if self.cost == "fuel" else 120)
         for name in ("mesh_intervals", "mesh_degree", "degree_min", "degree_max", "max_refinements",
-                     "max_intervals", "max_iter"):
+                     "max_intervals", "max_iter", "zoh_substeps"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) and not float(v).is_integer():
                 raise PlannerConfigError(f"{name}={v!r} must be an integer")
@@ -208,7 +228,21 @@ class PlannerConfig:
             raise PlannerConfigError(f"the tension constraint needs a tsr_plant model, not {self.model!r}")
         if not 0 < self.refine_bound_push < 0.5:
             raise PlannerConfigError(f"refine_bound_push={self.refine_bound_push} must be in (0, 0.5)")
-        for name in ("free_tf", "warm_start_duals", "reuse_mesh"):
+        if not 1e-3 <= self.control_period_s <= 10.0:
+            raise PlannerConfigError(f"control_period_s={self.control_period_s} s must be in [0.001, 10]")
+        if not 0 < self.zoh_tolerance < 1:
+            raise PlannerConfigError(f"zoh_tolerance={self.zoh_tolerance} must be in (0, 1)")
+        if not 1 <= self.zoh_substeps <= 64:
+            raise PlannerConfigError(f"zoh_substeps={self.zoh_substeps} must be in [1, 64]")
+        if self.transcription == "zoh":
+            if self.free_tf:
+                raise PlannerConfigError("transcription zoh plans a fixed tf on the control grid: free_tf is lgr only")
+            if self.min_tether_tension_N is not None:
+                raise PlannerConfigError("the tension constraint (min_tether_tension_N) is lgr only")
+            if self.tf_s / self.control_period_s > 100000:
+                raise PlannerConfigError(f"tf_s / control_period_s = {self.tf_s / self.control_period_s:.0f} "
+                                         "periods: at most 100000")
+        for name in ("free_tf", "warm_start_duals", "reuse_mesh", "zoh_compile"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise PlannerConfigError(f"{name}={getattr(self, name)!r} must be true or false")
             object.__setattr__(self, name, bool(getattr(self, name)))
