@@ -94,6 +94,8 @@ class PlannerConfig:
     transcription: str = "lgr"
     control_period_s: float = CONTROL_PERIOD_S  # zoh: the hold [s]
     zoh_substeps: int = 2  # zoh: RK4 steps per control period
+    zoh_fine_periods: int = 10  # zoh: the first periods (tether shortest, fastest dynamics) integrate with ...
+    zoh_fine_substeps: int = 8  # ... this many RK4 steps (the integration error of 2 steps is there, 6e-4 -> 1e-7)
     zoh_tolerance: float = 1e-3  # zoh: largest accepted relative state error of one period's integration (step
     # doubling); 2 substeps: 5.9e-4, in the first period (l = 1 m), flown C miss 2e-5 m (docs/planner.md)
     zoh_solver: str = "ipopt"  # zoh: "ipopt" (MUMPS) or "fatrop" (stage-structured interior point)
@@ -178,7 +180,8 @@ class PlannerConfig:
         if self.max_intervals is None:
             object.__setattr__(self, "max_intervals", 400 if self.cost == "fuel" else 120)
         for name in ("mesh_intervals", "mesh_degree", "degree_min", "degree_max", "max_refinements",
-                     "max_intervals", "max_iter", "zoh_substeps"):
+                     "max_intervals", "max_iter", "zoh_substeps", "zoh_fine_periods",
+                     "zoh_fine_substeps"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) and not float(v).is_integer():
                 raise PlannerConfigError(f"{name}={v!r} must be an integer")
@@ -232,8 +235,11 @@ class PlannerConfig:
             raise PlannerConfigError(f"control_period_s={self.control_period_s} s must be in [0.001, 10]")
         if not 0 < self.zoh_tolerance < 1:
             raise PlannerConfigError(f"zoh_tolerance={self.zoh_tolerance} must be in (0, 1)")
-        if not 1 <= self.zoh_substeps <= 64:
-            raise PlannerConfigError(f"zoh_substeps={self.zoh_substeps} must be in [1, 64]")
+        if not 1 <= self.zoh_substeps <= 64 or not 1 <= self.zoh_fine_substeps <= 64:
+            raise PlannerConfigError(f"zoh_substeps={self.zoh_substeps} and zoh_fine_substeps="
+                                     f"{self.zoh_fine_substeps} must be in [1, 64]")
+        if self.zoh_fine_periods < 0:
+            raise PlannerConfigError(f"zoh_fine_periods={self.zoh_fine_periods} must be >= 0")
         if self.transcription == "zoh":
             if self.free_tf:
                 raise PlannerConfigError("transcription zoh plans a fixed tf on the control grid: free_tf is lgr only")

@@ -111,7 +111,7 @@ class ZohTranscription:
     """The ZOH multiple-shooting NLP of N periods; solvers are created on first use and kept."""
 
     def __init__(self, n_periods: int, variant: str, substeps: int, cost: str, solver_key: tuple,
-                 compiled: bool = False):
+                 compiled: bool = False, fine_periods: int = 0, fine_substeps: int = 8):
         t0 = time.perf_counter()
         self.n, self.variant, self.substeps, self.cost = int(n_periods), variant, int(substeps), cost
         self.solver_key = solver_key
@@ -127,37 +127,53 @@ class ZohTranscription:
         XS, VS = W[:N_X, :], W[N_X:, :]
         x_next = ca.horzcat(XS[:, 1:], z[nw * n:])
         dts, p_model, eps, ref, inv_cs = par[N_PAR_FIXED:].T, par[:6], par[6], par[7], par[8]
-        fns = stage_functions(variant, self.substeps, cost)
-        if compiled:
-            fns = {**fns, **{k: codegen.compiled(fns[k]) for k in ("shoot", "first", "second")}}
-        g = ca.vec(x_next - fns["shoot"].map(n)(XS, VS, dts, p_model))
-        phi, jphi = fns["first"].map(n)(XS, VS, dts, p_model)
-        g_jac = ca.vec(x_next - phi)
-        q, gq = fns["cost"].map(n)(VS, dts, eps, ref)
+        lam = -ca.reshape(lam_g, N_X, n)
+        # stage groups: the first fine_periods periods (short tether: fast dynamics) with fine_substeps RK4 steps
+        n_fine = min(max(int(fine_periods), 0), n)
+        groups = [(0, n_fine, max(int(fine_substeps), self.substeps)), (n_fine, n, self.substeps)]
+        groups = [grp for grp in groups if grp[1] > grp[0]]
+        self.groups = groups
+        shoots, phis, jphis, h_vals = [], [], [], []
+        rows, cols, h_rows, h_cols = [], [], [], []
+        for a, b, m in groups:
+            fns = stage_functions(variant, m, cost)
+            if compiled and m == self.substeps:  # (the few fine stages stay interpreted: compiling them is slow)
+                fns = {**fns, **{k: codegen.compiled(fns[k]) for k in ("shoot", "first", "second")}}
+            sl = slice(a, b)
+            shoots.append(fns["shoot"].map(b - a)(XS[:, sl], VS[:, sl], dts[:, sl], p_model))
+            phi_g, jphi_g = fns["first"].map(b - a)(XS[:, sl], VS[:, sl], dts[:, sl], p_model)
+            phis.append(phi_g)
+            jphis.append(ca.vec(jphi_g))
+            h_vals.append(ca.vec(fns["second"].map(b - a)(XS[:, sl], VS[:, sl], dts[:, sl], p_model, lam[:, sl],
+                                                          lam_f * inv_cs, eps, ref)))
+            # constraint Jacobian: -(the dense 6 x nw stage block) at (6k, nw k)
+            jr, jc = (np.array(v) for v in fns["jac_sparsity"].get_triplet())
+            stage = np.repeat(np.arange(a, b), jr.size)
+            rows.append(N_X * stage + np.tile(jr, b - a))
+            cols.append(nw * stage + np.tile(jc, b - a))
+            # Lagrangian Hessian: stage blocks (upper triangle) of a q - lam^T Phi (the x_{k+1} part of g is linear)
+            hr, hc = (np.array(v) for v in fns["hess_sparsity"].get_triplet())
+            stage_h = np.repeat(np.arange(a, b), hr.size)
+            h_rows.append(nw * stage_h + np.tile(hr, b - a))
+            h_cols.append(nw * stage_h + np.tile(hc, b - a))
+        g = ca.vec(x_next - ca.horzcat(*shoots))
+        g_jac = ca.vec(x_next - ca.horzcat(*phis))
+        q, gq = stage_functions(variant, self.substeps, cost)["cost"].map(n)(VS, dts, eps, ref)
         obj = ca.sum2(q) * inv_cs
         grad = ca.vertcat(ca.vec(ca.vertcat(ca.DM.zeros(N_X, n), gq)), ca.DM.zeros(N_X, 1)) * inv_cs
-        # constraint Jacobian: -(the dense 6 x nw stage block) at (6k, nw k), I at the columns of x_{k+1}
-        jsp = fns["jac_sparsity"]
-        jr, jc = np.array(jsp.get_triplet()[0]), np.array(jsp.get_triplet()[1])
-        stage = np.repeat(np.arange(n), jr.size)
-        rows = np.concatenate([N_X * stage + np.tile(jr, n), np.arange(N_X * n)])
-        cols = np.concatenate([nw * stage + np.tile(jc, n), nw * np.repeat(np.arange(1, n + 1), N_X)
-                               + np.tile(np.arange(N_X), n)])
+        # ... and I at the columns of x_{k+1}
+        n_var = sum(r.size for r in rows)
+        rows = np.concatenate(rows + [np.arange(N_X * n)])
+        cols = np.concatenate(cols + [nw * np.repeat(np.arange(1, n + 1), N_X) + np.tile(np.arange(N_X), n)])
         jac_sp, jac_inv, jac_nnz = _coo_sparsity(self.n_con, self.n_vars, rows, cols)
-        n_var = stage.size
         const_nz = np.zeros(jac_nnz)
         const_nz[jac_inv[n_var:]] = 1.0
         a_jac = _assembly(jac_nnz, jac_inv[:n_var], np.arange(n_var), n_var)
-        jac = ca.MX(jac_sp, ca.DM(const_nz) - ca.mtimes(a_jac, ca.vec(jphi)))
-        # Lagrangian Hessian: stage blocks (upper triangle) of a q - lam^T Phi; the x_{k+1} part of g is linear
-        hsp = fns["hess_sparsity"]
-        hr, hc = np.array(hsp.get_triplet()[0]), np.array(hsp.get_triplet()[1])
-        stage_h = np.repeat(np.arange(n), hr.size)
-        h_rows, h_cols = nw * stage_h + np.tile(hr, n), nw * stage_h + np.tile(hc, n)
+        jac = ca.MX(jac_sp, ca.DM(const_nz) - ca.mtimes(a_jac, ca.vertcat(*jphis)))
+        h_rows, h_cols = np.concatenate(h_rows), np.concatenate(h_cols)
         hess_sp, hess_inv, hess_nnz = _coo_sparsity(self.n_vars, self.n_vars, h_rows, h_cols)
-        h_nodes = fns["second"].map(n)(XS, VS, dts, p_model, -ca.reshape(lam_g, N_X, n), lam_f * inv_cs, eps, ref)
         a_hess = _assembly(hess_nnz, hess_inv, np.arange(h_rows.size), h_rows.size)
-        hess = ca.MX(hess_sp, ca.mtimes(a_hess, ca.vec(h_nodes)))
+        hess = ca.MX(hess_sp, ca.mtimes(a_hess, ca.vertcat(*h_vals)))
         self.nlp = {"x": z, "p": par, "f": obj, "g": g}
         self.fn_grad_f = ca.Function("zoh_grad_f", [z, par], [obj, grad], ["x", "p"], ["f", "grad"])
         self.fn_jac_g = ca.Function("zoh_jac_g", [z, par], [g_jac, jac], ["x", "p"], ["g", "jac"])
@@ -170,7 +186,8 @@ class ZohTranscription:
         fuel = ca.mtimes(ca.sum1(ca.fabs(thrust)), dts.T)
         self.cost_terms = ca.Function("zoh_cost_terms", [z, par], [energy, reg, fuel])
         # step doubling: |x_{k+1} - Phi_2M(x_k, u_k)| estimates the integration error of the M-step RK4 [SI]
-        fine = stage_functions(variant, 2 * self.substeps, cost)["shoot"].map(n)(XS, VS, dts, p_model)
+        fine = ca.horzcat(*[stage_functions(variant, 2 * m, cost)["shoot"].map(b - a)(
+            XS[:, a:b], VS[:, a:b], dts[:, a:b], p_model) for a, b, m in groups])
         self.integration_error = ca.Function("zoh_integration_error", [z, par],
                                              [ca.fabs(x_next - fine).T * ca.repmat(ca.DM(STATE_SCALE).T, n, 1)])
         self._solvers = {}

@@ -37,7 +37,7 @@ class ZohSolution:
         self.node_times = np.concatenate([[0.0], np.cumsum(self.dts)])
         self.tf = float(self.node_times[-1])
         self.variant, self.p = cfg.model, cfg.params.vector()
-        self.substeps = cfg.zoh_substeps
+        self.substeps = max(cfg.zoh_substeps, cfg.zoh_fine_substeps)  # inside a period (resampling only)
         self.mesh = None
 
     @property
@@ -91,12 +91,14 @@ class _ZohCache:
         self.size = size
 
     def get(self, n: int, cfg: PlannerConfig, cost: str) -> ZohTranscription:
-        key = (int(n), cfg.model, cfg.zoh_substeps, cost, cfg.solver_key(), cfg.zoh_compile)
+        key = (int(n), cfg.model, cfg.zoh_substeps, cost, cfg.solver_key(), cfg.zoh_compile, cfg.zoh_fine_periods,
+               cfg.zoh_fine_substeps)
         with self._lock:
             if key in self._items:
                 self._items.move_to_end(key)
                 return self._items[key]
-        tr = ZohTranscription(n, cfg.model, cfg.zoh_substeps, cost, cfg.solver_key(), compiled=cfg.zoh_compile)
+        tr = ZohTranscription(n, cfg.model, cfg.zoh_substeps, cost, cfg.solver_key(), compiled=cfg.zoh_compile,
+                              fine_periods=cfg.zoh_fine_periods, fine_substeps=cfg.zoh_fine_substeps)
         with self._lock:
             self._items[key] = tr
             while len(self._items) > self.size:
@@ -171,7 +173,7 @@ def plan_zoh(planner, request, t0: float):
             "ipopt_status": out["status"], "free_tf": False, "deploy_reg_weight": cfg.deploy_reg_weight,
             "transcription": "zoh", "control_period_s": cfg.control_period_s, "zoh_substeps": cfg.zoh_substeps,
             "cost_kind": cfg.cost, "energy_N2s": out["energy"], "fuel_Ns": out["fuel"]}
-    traj = _trajectory(sol.node_times, sol.X, np.vstack([sol.U, sol.U[-1:]]), cfg, info)
+    traj = sol.dense(cfg, info)  # ticks and period midpoints (what the controller reads, see ZohSolution.dense)
     warm_data = {"z": out["z"], "lam_x": out["lam_x"], "lam_g": out["lam_g"]}
     return PlanResult("success", reason, out["status"], cfg.model, physical, out["objective"], out["reg"], sol.tf,
                       iterations, t_total, None, history, error, converged, traj, sol, cfg, warm_data, violation,
