@@ -4,8 +4,8 @@ PlannerConfig(transcription="zoh"), chapter scenario, coupled model. Cases (NLPs
 once before timing, except first_in_process; no plan or mesh is stored between the timed runs):
   first_in_process    the first plan of a fresh Python process (NLP construction included, imports excluded; the
                       compiled stage derivatives of codegen.py are loaded from disk, built once per machine)
-  cold                from the kinematic guess: the chapter problem, and with tf = 250 s, mu = 0.0054 kg/m,
-                      m_B = 2.1 kg, the chapter's deviated initial state
+  cold                from the kinematic guess: the chapter problem, and (energy) with tf = 250 s,
+                      mu = 0.0054 kg/m, m_B = 2.1 kg, the chapter's deviated initial state
   warm_replan         replan from the plan's state at t = 20 s perturbed by 0.1 m in l and 0.01 deg in theta
   lgr_cold            the LGR planner's cold plan (PlannerConfig(): mesh memory on; its first plan in this
                       process may use the shipped mesh) in the same run, for the ratio
@@ -14,7 +14,7 @@ as the controller flies it on the plan's own model (accuracy.resimulate: 0.1 s h
 phi excess, J relative to the LGR reference (3.3920514890069504, the chapter problem only). Wall times on the shared
 2-core machine vary by 2x and more with the other jobs: compare CPU times and ratios within one run.
 
-    python bench/bench_planner_zoh.py [--runs 3] [--costs energy,fuel]
+    python bench/bench_planner_zoh.py [--runs 2] [--costs energy,fuel]
 """
 from __future__ import annotations
 
@@ -104,7 +104,7 @@ def bench_first(cost, runs):
 
 
 def bench_cold_and_warm(cost, runs):
-    for variant in VARIANTS:
+    for variant in VARIANTS if cost == "energy" else ["chapter"]:  # (a fuel plan costs ~10x an energy plan)
         cfg = _config(cost, variant)
         planner = ocp.Planner(cfg)
         planner.plan()  # builds the NLP of this period count (and compiles the stage functions once)
@@ -142,7 +142,7 @@ def bench_lgr(runs):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--costs", default="energy,fuel")
     args = ap.parse_args(argv)
     costs = [c for c in args.costs.split(",") if c]

@@ -84,7 +84,7 @@ def test_zoh_fuel_plan_burns_less_fuel_than_the_energy_plan(energy_and_fuel):
     assert fuel.fuel_Ns <= 0.95 * energy.fuel_Ns  # the target ratio
     assert fuel.energy_N2s >= energy.energy_N2s  # each plan is best in its own measure
     # fuel by continuation from the energy plan: two solves, the second warm
-    assert [e["cost"] for e in fuel.mesh_history] == ["energy", "fuel"] and fuel.mesh_history[1]["warm_start"]
+    assert [e["cost_kind"] for e in fuel.mesh_history] == ["energy", "fuel"] and fuel.mesh_history[1]["warm_start"]
 
 
 def test_zoh_fuel_on_the_double_integrator_is_the_analytic_bang_coast_bang():
@@ -117,3 +117,29 @@ def test_zoh_fuel_on_the_double_integrator_is_the_analytic_bang_coast_bang():
 def test_bad_zoh_settings_are_refused_with_a_reason(changes, words):
     with pytest.raises(ocp.PlannerConfigError, match=words):
         ocp.PlannerConfig(**changes)
+
+
+def test_zoh_replan_from_a_perturbed_state_is_warm_and_lands(energy):
+    x20 = energy.solution.evaluate([20.0])[0][0] + np.array([0.1, 0.0, math.radians(0.01), 0.0, 0.0, 0.0])
+    res = ocp.Planner(energy.config).replan(x20, 20.0, energy)
+    assert res.ok and res.mesh_converged, res.reason
+    assert res.solution.dts.size == 2100 and np.allclose(res.solution.X[0], x20)
+    assert res.mesh_history[0]["warm_start"] and res.iterations < energy.iterations  # 16 vs 28 measured
+    figures = accuracy.resimulate(res.solution, res.config)
+    assert figures["c_miss_m"] <= 1e-3 and figures["phi_excess_deg"] <= 0.01
+    # an LGR plan is no warm start for a ZOH planner (and vice versa): planned cold, still correct
+    lgr_like = ocp.Planner(energy.config.replace(transcription="lgr"))
+    assert not lgr_like._request(x20, 210.0, energy, 20.0).warm
+
+
+def test_tsr_plan_transcription_option(capsys, tmp_path):
+    from tsr_planner import cli
+    assert cli.main(["--transcription", "euler"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "transcription" in err[0]
+    out = tmp_path / "plan.npz"
+    assert cli.main(["--transcription", "zoh", "--quiet", "--json", "--out", str(out)]) == 0
+    import json
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["mesh_intervals"] == 2300 and summary["mesh_history"][0]["nodes"] == 2301
+    assert out.exists()

@@ -59,6 +59,8 @@ def _parser() -> argparse.ArgumentParser:
                    "at every collocation point (default: no tension constraint)")
     p.add_argument("--cost", default="energy", choices=["energy", "fuel"], help="energy: the chapter's "
                    "int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt; fuel: int (|F_Bx| + |F_Bz| + |F_M|) dt (propellant)")
+    p.add_argument("--transcription", default="lgr", choices=["lgr", "zoh"], help="lgr: LGR collocation with hp "
+                   "refinement (default) | zoh: controls held over each 0.1 s control period (docs/planner.md)")
     p.add_argument("--reference-settings", action="store_true", help="the planner's behaviour before the speed "
                    "options (every refinement step solved, no mesh reuse): for comparisons")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -137,7 +139,7 @@ def _physical(items: list[str]):
 
 
 def _settings(args, scenario) -> dict:
-    settings = {"model": args.model, "cost": args.cost, "params": args.physical}
+    settings = {"model": args.model, "cost": args.cost, "params": args.physical, "transcription": args.transcription}
     if args.deviation:
         settings["x0"] = tuple(scenario.initial_state(deviation=True))
     if args.tf is not None:
@@ -187,9 +189,10 @@ def main(argv=None) -> int:
     if result.ok and args.out:
         traj = result.dense(args.dt) if args.dt > 0 else result.trajectory
         hist = result.mesh_history
-        traj.save(args.out, node_t=result.trajectory.t, node_x=result.trajectory.x, node_u=result.trajectory.u,
-                  mesh_fractions=np.array(result.mesh.fractions), mesh_degrees=np.array(result.mesh.degrees),
-                  mesh_boundaries_s=result.solution.interval_times,
+        mesh = {} if result.mesh is None else {  # (zoh: no mesh; the periods are in node_t)
+            "mesh_fractions": np.array(result.mesh.fractions), "mesh_degrees": np.array(result.mesh.degrees),
+            "mesh_boundaries_s": result.solution.interval_times}
+        traj.save(args.out, node_t=result.trajectory.t, node_x=result.trajectory.x, node_u=result.trajectory.u, **mesh,
                   history_intervals=np.array([h["intervals"] for h in hist]),
                   history_nodes=np.array([h["nodes"] for h in hist]),
                   history_max_error=np.array([h["max_error"] for h in hist]),

@@ -143,6 +143,8 @@ class PlanResult:
 
     def summary(self) -> dict:
         m = self.mesh.summary() if self.mesh is not None else {}
+        if isinstance(self.solution, ZohSolution):  # zoh: one interval per control period
+            m = {"intervals": self.solution.n, "nodes": self.solution.n + 1, "degree_max": 0}
         return {"status": self.status, "reason": self.reason, "ipopt_status": self.ipopt_status,
                 "model": self.model, "cost": _num(self.cost), "objective": _num(self.objective),
                 "regularization": _num(self.regularization), "tf": _num(self.tf),

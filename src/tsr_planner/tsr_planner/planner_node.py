@@ -259,7 +259,7 @@ class PlannerNode(Node):
                 unit = "N^2 s" if result.cost_kind == "energy" else "N s"
                 response.message = (f"{request}: {result.cost_kind} cost {result.cost:.6g} {unit}, tf "
                                     f"{result.tf:.1f} s, {result.iterations} IPOPT iterations, "
-                                    f"{result.mesh.n_intervals} intervals, error {result.error_estimate:.2g}, {result.solve_time_s:.3f} s")
+                                    f"{result.summary()['mesh_intervals']} intervals, error {result.error_estimate:.2g}, {result.solve_time_s:.3f} s")
                 return response
         if result is not None:
             reason = result.reason

@@ -144,7 +144,7 @@ class PlannerConfig:
     # solver
     ipopt_tol: float = 1e-8
     max_iter: int = 1000
-    max_wall_time_s: float | None = None  # per IPOPT call, and no new refinement starts after it in total;
+    max_wall_time_s: float | None = None  # lgr: per IPOPT call, and no new refinement starts after it in total;
     # None: 20 s (energy), 120 s (fuel: ~30 s on a quiet machine, docs/planner.md)
     cost_scale: float = 1e-2  # objective divided by this (typical J) for IPOPT
     warm_start_duals: bool = True  # replans and refinement steps start IPOPT from transferred multipliers

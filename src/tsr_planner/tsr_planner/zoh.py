@@ -197,14 +197,15 @@ class ZohTranscription:
                max_iter: int | None = None):
         key = (kind, warm, tol, push if warm else None, max_iter)
         if key not in self._solvers:
-            key_tol, key_max_iter, max_wall = self.solver_key
+            key_tol, key_max_iter, _ = self.solver_key  # no wall-time limit: iterations bound a ZOH solve, so
+            # the machine's load never decides the result
             tol = key_tol if tol is None else tol
             max_iter = key_max_iter if max_iter is None else max_iter
             t0 = time.perf_counter()
             if kind == "ipopt":
                 opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
                         "ipopt.acceptable_tol": max(1e-6, 100 * tol), "ipopt.acceptable_iter": 10,
-                        "ipopt.max_iter": max_iter, "ipopt.max_wall_time": max_wall,
+                        "ipopt.max_iter": max_iter,
                         "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
                         "ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,
                         "ipopt.constr_viol_tol": 1e-8, "error_on_fail": False, "calc_lam_p": False}

@@ -91,7 +91,7 @@ class _ZohCache:
         self.size = size
 
     def get(self, n: int, cfg: PlannerConfig, cost: str) -> ZohTranscription:
-        key = (int(n), cfg.model, cfg.zoh_substeps, cost, cfg.solver_key(), cfg.zoh_compile, cfg.zoh_fine_periods,
+        key = (int(n), cfg.model, cfg.zoh_substeps, cost, cfg.solver_key()[:2], cfg.zoh_compile, cfg.zoh_fine_periods,
                cfg.zoh_fine_substeps)
         with self._lock:
             if key in self._items:
@@ -201,7 +201,9 @@ def _solve(cfg: PlannerConfig, request, dts, cost: str, X, V, lam_g, warm_start:
     Xs, Vs = tr.unpack(z)
     energy, reg, fuel = (float(v) for v in tr.cost_terms(z, p))
     error = float(np.max(np.asarray(tr.integration_error(z, p)) / _error_scale(Xs)))
-    entry = {"transcription": "zoh", "cost": cost, "solver": cfg.zoh_solver, "periods": int(dts.size),
+    physical = energy if cost == "energy" else fuel
+    entry = {"iteration": 0, "intervals": int(dts.size), "nodes": int(dts.size) + 1, "cost": physical,
+             "transcription": "zoh", "cost_kind": cost, "solver": cfg.zoh_solver, "periods": int(dts.size),
              "substeps": cfg.zoh_substeps, "ipopt_status": status, "ipopt_iterations": int(stats.get("iter_count", 0)),
              "energy_N2s": energy, "fuel_Ns": fuel, "warm_start": warm, "build_time_s": tr.build_time_s,
              "solve_time_s": t_solve, "max_error": error}
