@@ -271,16 +271,18 @@ def substep_function(k: int) -> ca.Function:
 
 @functools.lru_cache(maxsize=None)
 def period_function(k: int, substeps: int) -> ca.Function:
-    """Packed z = [s, q] -> [s after `substeps` steps, tensions of the last step, min tension per segment]."""
+    """Packed z = [s, q] -> [s after `substeps` steps, tensions of the last step, min and max tension per
+    segment over the substeps]."""
     ns, nq = state_size(k), param_size(k)
     z = ca.SX.sym("z", ns + nq)
     s, q = z[:ns], z[ns:]
     f = substep_function(k)
-    t_min = None
+    t_min = t_max = None
     for _ in range(substeps):
         s, t = f(s, q)
         t_min = t if t_min is None else ca.fmin(t_min, t)
-    return ca.Function(f"beads_period_{k}_{substeps}", [z], [ca.vertcat(s, t, t_min)])
+        t_max = t if t_max is None else ca.fmax(t_max, t)
+    return ca.Function(f"beads_period_{k}_{substeps}", [z], [ca.vertcat(s, t, t_min, t_max)])
 
 
 # ------------------------------------------------------------------------------------------------
@@ -378,12 +380,13 @@ class BeadsTether:
             self.m_c = float(s[o + 8])
         self.tension = out[ns:ns + k + 1].copy()
         self.tension_min = out[ns + k + 1:ns + 2 * (k + 1)].copy()
+        self.tension_max = out[ns + 2 * (k + 1):ns + 3 * (k + 1)].copy()
 
     def _function(self) -> Buffered:
         k = self.k
         if self._k_fn != k:
             fn = period_function(k, self.cfg.substeps)
-            self._fn = Buffered(fn, state_size(k) + param_size(k), state_size(k) + 2 * (k + 1))
+            self._fn = Buffered(fn, state_size(k) + param_size(k), state_size(k) + 3 * (k + 1))
             self._k_fn = k
         return self._fn
 
@@ -433,10 +436,12 @@ class BeadsTether:
         self.splits += 1
         self.tension = np.concatenate([[self.tension[0]], self.tension])
         self.tension_min = np.concatenate([[self.tension_min[0]], self.tension_min])
+        self.tension_max = np.concatenate([[self.tension_max[0]], self.tension_max])
 
     def _update_tension_from_state(self) -> None:
         self.tension = self.constitutive_tension()
         self.tension_min = self.tension.copy()
+        self.tension_max = self.tension.copy()  # max per segment over the last period's substeps
 
     # --- reports -------------------------------------------------------------------------------
     def points(self) -> np.ndarray:

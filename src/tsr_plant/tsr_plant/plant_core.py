@@ -87,7 +87,8 @@ class Plant:
             self.x = self.beads.x6()
             inf = math.inf
             self.tether_stats = {"min_tension_C_N": inf, "max_tension_C_N": -inf, "min_tension_P_N": inf,
-                                 "max_tension_P_N": -inf, "max_bow_m": 0.0, "max_bow_time_s": 0.0,
+                                 "max_tension_P_N": -inf, "max_substep_tension_C_N": -inf,
+                                 "max_substep_tension_P_N": -inf, "max_bow_m": 0.0, "max_bow_time_s": 0.0,
                                  "max_bow_chord_m": float(np.hypot(*self.beads.r_c))}
         else:
             self._stepper = Stepper(config.variant, config.params, config.control_period_s, config.substeps,
@@ -158,6 +159,9 @@ class Plant:
         st["max_tension_C_N"] = max(st["max_tension_C_N"], t_c)
         st["min_tension_P_N"] = min(st["min_tension_P_N"], t_p)
         st["max_tension_P_N"] = max(st["max_tension_P_N"], t_p)
+        # peaks over every integrator substep (snap loads shorter than a period)
+        st["max_substep_tension_C_N"] = max(st["max_substep_tension_C_N"], float(b.tension_max[-1]))
+        st["max_substep_tension_P_N"] = max(st["max_substep_tension_P_N"], float(b.tension_max[0]))
         if bow > st["max_bow_m"]:
             st["max_bow_m"], st["max_bow_time_s"] = bow, self.t
             st["max_bow_chord_m"] = float(np.hypot(*b.r_c))

@@ -1,0 +1,144 @@
+"""ApproachController: the per-state decision of an approach, same call shape as tracking.Tracker's.
+
+  u = controller.command(t_ns, inputs)   # inputs: ApproachInputs; u = [l_ddot0, F_Bx, F_Bz, F_M]
+
+The guidance (a `reference` with .at(t) -> laws.Reference and .t_f) is built once, before the flight;
+after t_f it holds the capture point (terminal capture phase). Bad configuration: ApproachConfigError with
+the reason. Invalid inputs: the safe command (no thrust, reel holding its rate) and mode 'invalid_input'.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from tsr_plant import scenario
+from tsr_plant.model import Params
+
+from . import laws
+from .cw import MinEnergyTransfer, cw_drift
+
+APPROACHES = ("free-flyer", "tether-aware", "straight-line")  # the last: measured, fails (docs/approach.md)
+
+
+class ApproachConfigError(ValueError):
+    """An approach parameter is not acceptable; the message says why."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ApproachConfig:
+    approach: str = "tether-aware"
+    t_f: float = 230.0  # capture time [s]
+    params: Params = dataclasses.field(default_factory=Params)  # what the controller believes
+    control_period_s: float = 0.1
+    thrust_max_N: float = 0.2  # per body axis (the plant's limit)
+    deploy_accel_min: float = scenario.PLANT_LIMITS.deploy_accel_min  # [m/s^2]
+    deploy_accel_max: float = scenario.PLANT_LIMITS.deploy_accel_max
+    translation_w_rad_s: float = 0.15  # PD natural frequency on C's position error
+    translation_zeta: float = 0.9
+    attitude_w_rad_s: float = 1.0
+    attitude_zeta: float = 0.8
+    tension_ref_N: float = 0.05  # reel tension set-point (free-flyer), tension floor (tether-aware)
+    reel: laws.ReelGains = dataclasses.field(default_factory=laws.ReelGains)
+    min_line_force_N: float = 1e-3  # below this the attitude follows the chord instead of the line
+
+    def __post_init__(self):
+        if self.approach not in APPROACHES:
+            raise ApproachConfigError(f"approach {self.approach!r} not in {APPROACHES}")
+        checks = [
+            ("t_f", self.t_f, 1.0, 1e5), ("control_period_s", self.control_period_s, 1e-3, 10.0),
+            ("thrust_max_N", self.thrust_max_N, 1e-6, 100.0), ("translation_w_rad_s", self.translation_w_rad_s, 1e-4, 5.0),
+            ("translation_zeta", self.translation_zeta, 0.05, 5.0), ("attitude_w_rad_s", self.attitude_w_rad_s, 1e-3, 20.0),
+            ("attitude_zeta", self.attitude_zeta, 0.05, 5.0), ("tension_ref_N", self.tension_ref_N, 1e-4, 10.0),
+            ("reel.k_T", self.reel.k_T, 0.0, 10.0), ("reel.tau_s", self.reel.tau_s, 1e-3, 1e3),
+            ("min_line_force_N", self.min_line_force_N, 0.0, 10.0),
+        ]
+        for name, v, lo, hi in checks:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+                raise ApproachConfigError(f"{name}={v!r} must be a number in [{lo:g}, {hi:g}]")
+        if not self.deploy_accel_min < 0 < self.deploy_accel_max:
+            raise ApproachConfigError(f"deploy acceleration limits [{self.deploy_accel_min}, {self.deploy_accel_max}] "
+                                      "must bracket 0")
+
+
+class FreeFlyerReference:
+    """The issue's baseline guidance: minimum-energy CW transfer of C as a free robot (the line ignored),
+    a constant reel tension set-point."""
+
+    def __init__(self, cfg: ApproachConfig, r0, v0, r_f):
+        self.cfg, self.t_f = cfg, cfg.t_f
+        self.m = cfg.params.m_B
+        self.w = cfg.params.omega
+        self.transfer = MinEnergyTransfer(np.r_[r0, v0], np.r_[r_f, 0.0, 0.0], cfg.t_f, self.w)
+        self.r_f = np.asarray(r_f, float)
+
+    def at(self, t: float) -> laws.Reference:
+        r, v, a_c = self.transfer.sample(t)
+        if t >= self.t_f:  # hold the capture point: cancel the CW drift at rest
+            a_c = -cw_drift(r, v, self.w)
+        a = a_c + cw_drift(r, v, self.w)
+        rn = float(np.linalg.norm(r))
+        vr = float(r @ v) / rn
+        range_acc = (float(v @ v) - vr**2) / rn + float(r @ a) / rn
+        return laws.Reference(r, v, self.m * a_c, np.zeros(2), self.cfg.tension_ref_N, range_acc)
+
+
+class ApproachController:
+    def __init__(self, cfg: ApproachConfig, reference):
+        self.cfg = cfg
+        self.reference = reference
+        p = cfg.params
+        self.mass = p.m_B
+        w = cfg.translation_w_rad_s
+        self.k_p, self.k_d = w**2, 2 * cfg.translation_zeta * w
+        self.mode = "approach"
+        self.saturated = 0  # periods with the translation thrust scaled to the limit
+        self.last_reference: laws.Reference | None = None
+        self.reel = laws.ReelLaw(cfg.reel, p.m_B, p.mu, cfg.deploy_accel_min, cfg.deploy_accel_max,
+                                 cfg.control_period_s)
+
+    def safe_command(self) -> np.ndarray:
+        return np.zeros(4)
+
+    def command(self, t_ns: int, inp) -> np.ndarray:
+        """u = [l_ddot0, F_Bx, F_Bz, F_M] for the inputs measured at t_ns (simulated ns)."""
+        problem = inp.check()
+        if problem:
+            self.mode = "invalid_input"
+            return self.safe_command()
+        cfg = self.cfg
+        t = t_ns * 1e-9
+        ref = self.reference.at(t)
+        ff = self.reference.at(t + 0.5 * cfg.control_period_s)  # mid-period feed-forward (zero-order hold)
+        ref = dataclasses.replace(ref, thrust_ff=ff.thrust_ff, l0_ddot=ff.l0_ddot)
+        self.last_reference = ref
+        self.mode = "approach" if t <= self.reference.t_f else "capture"
+        f_world = laws.translation_force(inp, ref, self.mass, self.k_p, self.k_d)
+        fbx, fbz = laws.body_from_world(f_world, inp.phi)
+        fbx, fbz, sat = laws.saturate_direction(fbx, fbz, cfg.thrust_max_N)
+        self.saturated += sat
+        phi_ref = laws.line_direction_angle(inp, cfg.min_line_force_N)
+        r, v = np.asarray(inp.r_C), np.asarray(inp.v_C)
+        phi_dot_ref = float(r[0] * -v[1] + r[1] * v[0]) / float(r @ r)  # chord rate theta_dot
+        p = cfg.params
+        f_m = laws.attitude_thrust(inp, phi_ref, phi_dot_ref, p.I_B, p.d_M, cfg.attitude_w_rad_s, cfg.attitude_zeta)
+        f_m = min(max(f_m, -cfg.thrust_max_N), cfg.thrust_max_N)
+        l0dd = self.reel.command(inp, ref)
+        return np.array([l0dd, fbx, fbz, f_m])
+
+
+def build(cfg: ApproachConfig, r0=None, v0=None, r_f=scenario.CAPTURE_POINT_XZ_M) -> ApproachController:
+    """The controller with its guidance planned from (r0, v0) (default: the scenario's nominal start)."""
+    if r0 is None or v0 is None:
+        from .inputs import cartesian_from_polar
+        r0, v0 = cartesian_from_polar(scenario.initial_state(deviation=False))
+    if cfg.approach == "free-flyer":
+        ref = FreeFlyerReference(cfg, r0, v0, r_f)
+    elif cfg.approach == "tether-aware":
+        from .guidance import TetherAwareReference
+        ref = TetherAwareReference(cfg, r0, v0, r_f)
+    else:
+        from .guidance_line import StraightLineReference
+        ref = StraightLineReference(cfg, r0, v0, r_f)
+    return ApproachController(cfg, ref)

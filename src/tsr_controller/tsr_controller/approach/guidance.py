@@ -1,0 +1,141 @@
+"""Tether-aware guidance: the robot flies a free-flyer transfer and the reel brakes it while the line is short.
+
+Why (docs/approach.md): a long paid-out string bows by hundreds of metres at centinewton tensions, and
+through a bowed line the reel's braking does not reach the robot (the bow takes it up first, then snaps).
+While the line is short it is straight (bow ~ q l^2 / 8T), so the reel is a fuel-free brake there: at the
+start the robot moves along the line (+x) at 10 m/s, exactly the velocity component the transfer must remove.
+
+Planning model (orbital frame, Cartesian, SI): robot a point of mass m_B at C,
+    m_B (r'' - drift(r, r')) = F - T r/|r|          (drift: the CW terms, cw.cw_drift)
+controls: thrust F (world, |F| <= thrust_max so any attitude keeps each body axis within it) and the
+line tension at C, T, with  T_floor <= T <= T_floor + (T_brake - T_floor) / (1 + (|r| / l_brake)^4):
+braking allowed only while the line is short. Passive reel: r . r' >= 0. Start: the scenario state; end:
+the capture point at rest. Cost: integral of |F|^2 / 2 (the chapter's energy cost) + a small smoothing of T.
+The reel's set-point is the tension at P of a straight line moving with C (plant_core's formula), its
+feed-forward the plan's range acceleration. Trapezoidal collocation on a grid refined at the start; IPOPT.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from . import laws
+from .cw import MinEnergyTransfer, cw_drift
+
+
+@dataclasses.dataclass(frozen=True)
+class BrakeGuidanceConfig:
+    tension_floor_N: float = 0.05  # T at C >= this (the line stays taut)
+    tension_brake_N: float = 0.6  # braking tension allowed while the line is short [N]
+    brake_length_m: float = 250.0  # |PC| at which the allowed braking tension has fallen half-way [m]
+    thrust_max_N: float = 0.15  # |F| in the plan (plant: 0.2 per body axis; the rest is for feedback)
+    intervals: int = 200
+    fine_time_s: float = 60.0  # a third of the intervals on the first fine_time_s
+    max_iter: int = 3000
+
+
+class GuidanceError(RuntimeError):
+    """The guidance OCP has no solution; the message says why."""
+
+
+def _grid(t_f: float, g: BrakeGuidanceConfig) -> np.ndarray:
+    n_fine = max(2, g.intervals // 3)
+    t_fine = min(g.fine_time_s, 0.4 * t_f)
+    fine = np.linspace(0.0, 1.0, n_fine + 1) ** 1.5 * t_fine
+    return np.concatenate([fine, np.linspace(t_fine, t_f, g.intervals - n_fine + 1)[1:]])
+
+
+def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConfig = BrakeGuidanceConfig()) -> dict:
+    tg = _grid(t_f, g)
+    n = tg.size - 1
+    opti = ca.Opti()
+    X = opti.variable(4, n + 1)  # x, z, v_x, v_z
+    F = opti.variable(2, n + 1)  # thrust, world
+    T = opti.variable(1, n + 1)  # tension at C
+    w = omega
+
+    def f(xk, fk, tk):
+        r, v = xk[:2], xk[2:]
+        rn = ca.sqrt(ca.sumsqr(r))
+        drift = ca.vertcat(2 * w * v[1], -2 * w * v[0] + 3 * w**2 * r[1])
+        return ca.vertcat(v, drift + (fk - tk * r / rn) / m_B), rn
+
+    fs, cost = [], 0
+    for k in range(n + 1):
+        fk, rn = f(X[:, k], F[:, k], T[0, k])
+        fs.append(fk)
+        cap = g.tension_floor_N + (g.tension_brake_N - g.tension_floor_N) / (1 + (rn / g.brake_length_m) ** 4)
+        opti.subject_to(opti.bounded(g.tension_floor_N, T[0, k], cap))
+        opti.subject_to(ca.sumsqr(F[:, k]) <= g.thrust_max_N**2)
+        opti.subject_to(ca.dot(X[:2, k], X[2:, k]) >= 0)
+    for k in range(n):
+        h = float(tg[k + 1] - tg[k])
+        opti.subject_to(X[:, k + 1] == X[:, k] + h / 2 * (fs[k] + fs[k + 1]))
+        cost += h / 4 * (ca.sumsqr(F[:, k]) + ca.sumsqr(F[:, k + 1]))
+        cost += 1e-2 * h * ((T[0, k + 1] - T[0, k]) / h) ** 2
+    opti.subject_to(X[:, 0] == np.r_[r0, v0])
+    opti.subject_to(X[:, n] == np.r_[r_f, 0.0, 0.0])
+    opti.minimize(cost)
+    guess = MinEnergyTransfer(np.r_[r0, v0], np.r_[r_f, 0.0, 0.0], t_f, omega)
+    gs = [guess.sample(float(t)) for t in tg]
+    opti.set_initial(X, np.array([np.r_[a[0], a[1]] for a in gs]).T)
+    opti.set_initial(F, np.clip(np.array([m_B * a[2] for a in gs]).T, -g.thrust_max_N / 2, g.thrust_max_N / 2))
+    opti.set_initial(T, g.tension_floor_N)
+    opti.solver("ipopt", {"print_time": False}, {"max_iter": g.max_iter, "print_level": 0, "sb": "yes",
+                                                  "tol": 1e-8, "acceptable_tol": 1e-6})
+    t0 = time.perf_counter()
+    try:
+        sol = opti.solve()
+    except RuntimeError:
+        raise GuidanceError(f"tether-aware guidance OCP failed: {opti.return_status()} (t_f={t_f} s)") from None
+    return {"t": tg, "x": np.array(sol.value(X)), "F": np.array(sol.value(F)),
+            "T": np.array(sol.value(T)).ravel(), "xdot": np.array([np.array(sol.value(v)).ravel() for v in fs]).T,
+            "cost": float(sol.value(cost)), "solve_s": time.perf_counter() - t0,
+            "iterations": int(sol.stats()["iter_count"])}
+
+
+class TetherAwareReference:
+    """The braking plan as the controller's reference (laws.Reference at any t; capture hold after t_f)."""
+
+    def __init__(self, cfg, r0, v0, r_f, guidance: BrakeGuidanceConfig | None = None):
+        self.cfg, self.t_f = cfg, cfg.t_f
+        p = cfg.params
+        self.m, self.w, self.mu = p.m_B, p.omega, p.mu
+        self.g = guidance or BrakeGuidanceConfig(tension_floor_N=cfg.tension_ref_N)
+        self.r_f = np.asarray(r_f, float)
+        self.solution = s = plan(cfg.t_f, r0, v0, r_f, p.m_B, p.omega, self.g)
+        self._t, self._x, self._xd = s["t"], s["x"], s["xdot"]
+        self._f, self._tc = s["F"], s["T"]
+
+    def _interp(self, t: float):
+        tt = self._t
+        k = int(np.clip(np.searchsorted(tt, t, side="right") - 1, 0, tt.size - 2))
+        h = tt[k + 1] - tt[k]
+        s = (t - tt[k]) / h
+        da, db = self._xd[:, k], self._xd[:, k + 1]
+        x = self._x[:, k] + h * (s * da + s**2 / 2 * (db - da))  # the trapezoid's quadratic interpolant
+        xd = da + s * (db - da)
+        return x, xd, (1 - s) * self._f[:, k] + s * self._f[:, k + 1], float((1 - s) * self._tc[k] + s * self._tc[k + 1])
+
+    def at(self, t: float) -> laws.Reference:
+        if t >= self.t_f:
+            r, v = self.r_f.copy(), np.zeros(2)
+            t_c = self.g.tension_floor_N
+            line = -t_c * r / np.linalg.norm(r)
+            return laws.Reference(r, v, self.m * (-cw_drift(r, v, self.w)) - line, line, t_c, 0.0)
+        x, xd, thrust, t_c = self._interp(max(t, 0.0))
+        r, v, a = x[:2], x[2:], xd[2:]
+        rn = float(np.linalg.norm(r))
+        e = r / rn
+        vr = float(e @ v)
+        range_acc = (float(v @ v) - vr**2) / rn + float(e @ a)
+        # tension at P of a straight line moving with C (as Plant.tether_state for straight variants)
+        th_dot = float(r[1] * v[0] - r[0] * v[1]) / rn**2
+        sin_th = -r[1] / rn
+        t_p = t_c - self.mu * (range_acc * rn - (th_dot**2 - 2 * self.w * th_dot + 3 * self.w**2 * sin_th**2)
+                               * rn**2 / 2)
+        return laws.Reference(r, v, thrust, -t_c * e, max(t_p, self.g.tension_floor_N), range_acc)

@@ -1,0 +1,104 @@
+"""The three laws of an approach: translation of C (Cartesian), attitude along the line, reel tension.
+
+All pure functions/classes on ApproachInputs-like values, SI units; no plant internals."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Reference:
+    """What the guidance asks for at one time (orbital frame)."""
+
+    r: np.ndarray  # C position [m]
+    v: np.ndarray  # C velocity [m/s]
+    thrust_ff: np.ndarray  # thrust feed-forward, world x, z [N]
+    line_force: np.ndarray  # line force on the robot at C the plan expects, world [N] (0: the plan ignores it)
+    tension_P: float  # tension set-point at the reel [N]
+    l0_ddot: float  # deploy acceleration feed-forward [m/s^2]
+
+
+def body_from_world(f_world, phi: float) -> tuple[float, float]:
+    """Thrust in body axes (F_Bx, F_Bz) for a world force: the inverse of R(phi) (docs/truth_plant.md)."""
+    c, s = math.cos(phi), math.sin(phi)
+    return c * f_world[0] - s * f_world[1], s * f_world[0] + c * f_world[1]
+
+
+def saturate_direction(fx: float, fz: float, limit: float) -> tuple[float, float, bool]:
+    """Scale (fx, fz) so that each |component| <= limit, keeping its direction; (fx, fz, saturated)."""
+    m = max(abs(fx), abs(fz))
+    if m <= limit:
+        return fx, fz, False
+    k = limit / m
+    return fx * k, fz * k, True
+
+
+def translation_force(inp, ref: Reference, mass: float, k_p: float, k_d: float) -> np.ndarray:
+    """World thrust: feed-forward + PD on C's Cartesian error, the measured line force replaced by the
+    planned one (with no measurement the planned line force is assumed)."""
+    e = np.asarray(inp.r_C) - ref.r
+    e_dot = np.asarray(inp.v_C) - ref.v
+    f = ref.thrust_ff - mass * (k_p * e + k_d * e_dot)
+    if inp.line_force_C is not None:
+        f = f - (np.asarray(inp.line_force_C) - ref.line_force)
+    return f
+
+
+def line_direction_angle(inp, min_force: float) -> float:
+    """Attitude that puts x_B along the line at C: the direction opposite to the line force; the chord
+    direction P -> C when the line force is not measured or below min_force [rad]."""
+    if inp.line_force_C is not None:
+        fx, fz = inp.line_force_C
+        if math.hypot(fx, fz) >= min_force:
+            return math.atan2(fz, -fx)  # b(phi) = -f/|f| = (cos phi, -sin phi)
+    x, z = inp.r_C
+    return math.atan2(-z, x)
+
+
+def wrap_near(angle: float, near: float) -> float:
+    """angle + 2 pi k closest to near."""
+    return angle + 2 * math.pi * round((near - angle) / (2 * math.pi))
+
+
+def attitude_thrust(inp, phi_ref: float, phi_dot_ref: float, inertia: float, arm: float, w_n: float,
+                    zeta: float) -> float:
+    """F_M of a PD law on the attitude: I (phi'' ) = -I (w^2 e + 2 zeta w e') [N]."""
+    e = inp.phi - wrap_near(phi_ref, inp.phi)
+    e_dot = inp.phi_dot - phi_dot_ref
+    return -inertia * (w_n**2 * e + 2 * zeta * w_n * e_dot) / arm
+
+
+@dataclasses.dataclass(frozen=True)
+class ReelGains:
+    """Reel tension law (a brake with a tension set-point), see ReelLaw."""
+
+    k_T: float = 1.0  # tension gain: 1 N of tension error changes the deceleration of the line mass by k_T N
+    tau_s: float = 1.0  # low-pass time constant of the measured reel tension [s] (keeps the law below the
+    #                     line's axial modes, >= 6 rad/s here)
+
+
+class ReelLaw:
+    """l0'' = ff + k_T (T_f - T_ref) / m,  m = m_B + mu l0 (what the reel decelerates, robot and line).
+
+    Below the line's axial modes the stiff line makes the reel kinematic: l0'' sets the deceleration of the
+    paid-out system and the tension follows; so the feed-forward is the planned deploy acceleration and the
+    tension error, seen through a first-order filter T_f, corrects it proportionally. Never reel-in."""
+
+    def __init__(self, gains: ReelGains, m_B: float, mu: float, lower: float, upper: float, period: float):
+        self.g, self.m_B, self.mu = gains, m_B, mu
+        self.lower, self.upper, self.period = lower, upper, period
+        self.t_filtered: float | None = None
+
+    def command(self, inp, ref: Reference) -> float:
+        t_p = inp.tension_P
+        if self.t_filtered is None:
+            self.t_filtered = t_p
+        else:
+            self.t_filtered += (t_p - self.t_filtered) * min(1.0, self.period / self.g.tau_s)
+        m = self.m_B + self.mu * inp.l0
+        a = ref.l0_ddot + self.g.k_T * (self.t_filtered - ref.tension_P) / m
+        a = min(max(a, self.lower), self.upper)
+        return max(a, -inp.l0_dot / self.period)  # a passive reel: the rate stays >= 0
