@@ -52,6 +52,7 @@ class ApproachConfig:
             ("translation_zeta", self.translation_zeta, 0.05, 5.0), ("attitude_w_rad_s", self.attitude_w_rad_s, 1e-3, 20.0),
             ("attitude_zeta", self.attitude_zeta, 0.05, 5.0), ("tension_ref_N", self.tension_ref_N, 1e-4, 10.0),
             ("reel.k_T", self.reel.k_T, 0.0, 10.0), ("reel.tau_s", self.reel.tau_s, 1e-3, 1e3),
+            ("reel.k_v", self.reel.k_v, 0.0, 5.0),
             ("min_line_force_N", self.min_line_force_N, 0.0, 10.0),
         ]
         for name, v, lo, hi in checks:

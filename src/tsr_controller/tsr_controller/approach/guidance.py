@@ -30,8 +30,8 @@ from .cw import MinEnergyTransfer, cw_drift
 @dataclasses.dataclass(frozen=True)
 class BrakeGuidanceConfig:
     tension_floor_N: float = 0.05  # T at C >= this (the line stays taut)
-    tension_brake_N: float = 0.6  # braking tension allowed while the line is short [N]
-    brake_length_m: float = 250.0  # |PC| at which the allowed braking tension has fallen half-way [m]
+    tension_brake_N: float = 0.3  # braking tension allowed while the line is short [N]
+    brake_length_m: float = 300.0  # |PC| at which the allowed braking tension has fallen half-way [m]
     thrust_max_N: float = 0.15  # |F| in the plan (plant: 0.2 per body axis; the rest is for feedback)
     intervals: int = 200
     fine_time_s: float = 60.0  # a third of the intervals on the first fine_time_s
@@ -101,8 +101,11 @@ def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConf
 class TetherAwareReference:
     """The braking plan as the controller's reference (laws.Reference at any t; capture hold after t_f)."""
 
-    def __init__(self, cfg, r0, v0, r_f, guidance: BrakeGuidanceConfig | None = None):
+    def __init__(self, cfg, r0, v0, r_f, guidance: BrakeGuidanceConfig | None = None, line_inertia: bool = False):
         self.cfg, self.t_f = cfg, cfg.t_f
+        # the reel set-point with the straight line's deceleration term: measured worse (the reel then brakes a
+        # bowed line against a slack C end, 9-11 N snaps at C, docs/approach.md); default off: T_P* = T_C*
+        self.line_inertia = line_inertia
         p = cfg.params
         self.m, self.w, self.mu = p.m_B, p.omega, p.mu
         self.g = guidance or BrakeGuidanceConfig(tension_floor_N=cfg.tension_ref_N)
@@ -136,6 +139,6 @@ class TetherAwareReference:
         # tension at P of a straight line moving with C (as Plant.tether_state for straight variants)
         th_dot = float(r[1] * v[0] - r[0] * v[1]) / rn**2
         sin_th = -r[1] / rn
-        t_p = t_c - self.mu * (range_acc * rn - (th_dot**2 - 2 * self.w * th_dot + 3 * self.w**2 * sin_th**2)
+        t_p = t_c - self.line_inertia * self.mu * (range_acc * rn - (th_dot**2 - 2 * self.w * th_dot + 3 * self.w**2 * sin_th**2)
                                * rn**2 / 2)
         return laws.Reference(r, v, thrust, -t_c * e, max(t_p, self.g.tension_floor_N), range_acc)

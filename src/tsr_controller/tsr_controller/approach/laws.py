@@ -76,6 +76,7 @@ class ReelGains:
     """Reel tension law (a brake with a tension set-point), see ReelLaw."""
 
     k_T: float = 1.0  # tension gain: 1 N of tension error changes the deceleration of the line mass by k_T N
+    k_v: float = 0.0  # [1/s] pay-out rate pulled toward C's range rate (limits the line piling up in a bow)
     tau_s: float = 1.0  # low-pass time constant of the measured reel tension [s] (keeps the law below the
     #                     line's axial modes, >= 6 rad/s here)
 
@@ -100,5 +101,8 @@ class ReelLaw:
             self.t_filtered += (t_p - self.t_filtered) * min(1.0, self.period / self.g.tau_s)
         m = self.m_B + self.mu * inp.l0
         a = ref.l0_ddot + self.g.k_T * (self.t_filtered - ref.tension_P) / m
+        if self.g.k_v:
+            r = np.asarray(inp.r_C)
+            a += self.g.k_v * (float(np.dot(r, inp.v_C)) / float(np.linalg.norm(r)) - inp.l0_dot)
         a = min(max(a, self.lower), self.upper)
         return max(a, -inp.l0_dot / self.period)  # a passive reel: the rate stays >= 0
