@@ -35,7 +35,7 @@ class ApproachConfig:
     thrust_max_N: float = 0.2  # per body axis (the plant's limit)
     deploy_accel_min: float = scenario.PLANT_LIMITS.deploy_accel_min  # [m/s^2]
     deploy_accel_max: float = scenario.PLANT_LIMITS.deploy_accel_max
-    translation_w_rad_s: float = 0.15  # PD natural frequency on C's position error
+    translation_w_rad_s: float = 0.25  # PD natural frequency on C's position error
     translation_zeta: float = 0.9
     attitude_w_rad_s: float = 1.0
     attitude_zeta: float = 0.8
@@ -52,7 +52,8 @@ class ApproachConfig:
             ("translation_zeta", self.translation_zeta, 0.05, 5.0), ("attitude_w_rad_s", self.attitude_w_rad_s, 1e-3, 20.0),
             ("attitude_zeta", self.attitude_zeta, 0.05, 5.0), ("tension_ref_N", self.tension_ref_N, 1e-4, 10.0),
             ("reel.k_T", self.reel.k_T, 0.0, 10.0), ("reel.tau_s", self.reel.tau_s, 1e-3, 1e3),
-            ("reel.k_v", self.reel.k_v, 0.0, 5.0),
+            ("reel.k_v", self.reel.k_v, 0.0, 5.0), ("reel.k_C", self.reel.k_C, 0.0, 1e3),
+            ("reel.tau_C_s", self.reel.tau_C_s, 1e-3, 1e3),
             ("min_line_force_N", self.min_line_force_N, 0.0, 10.0),
         ]
         for name, v, lo, hi in checks:
@@ -98,6 +99,7 @@ class ApproachController:
         self.last_reference: laws.Reference | None = None
         self.reel = laws.ReelLaw(cfg.reel, p.m_B, p.mu, cfg.deploy_accel_min, cfg.deploy_accel_max,
                                  cfg.control_period_s)
+        self.reel.floor_C = cfg.tension_ref_N
 
     def safe_command(self) -> np.ndarray:
         return np.zeros(4)
@@ -127,6 +129,13 @@ class ApproachController:
         f_m = min(max(f_m, -cfg.thrust_max_N), cfg.thrust_max_N)
         l0dd = self.reel.command(inp, ref)
         return np.array([l0dd, fbx, fbz, f_m])
+
+
+def default_config(approach: str = "tether-aware", t_f: float = 230.0, **changes) -> ApproachConfig:
+    """The shipped configuration of an approach: the free-flyer baseline regulates the tension at P only
+    (as issue 15 describes it); the tether-aware approach adds the reel's outer loop on the tension at C."""
+    reel = laws.ReelGains(k_C=0.0) if approach == "free-flyer" else laws.ReelGains()
+    return ApproachConfig(**{"approach": approach, "t_f": t_f, "reel": reel, **changes})
 
 
 def build(cfg: ApproachConfig, r0=None, v0=None, r_f=scenario.CAPTURE_POINT_XZ_M) -> ApproachController:

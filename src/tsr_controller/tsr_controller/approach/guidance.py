@@ -11,8 +11,8 @@ controls: thrust F (world, |F| <= thrust_max so any attitude keeps each body axi
 line tension at C, T, with  T_floor <= T <= T_floor + (T_brake - T_floor) / (1 + (|r| / l_brake)^4):
 braking allowed only while the line is short. Passive reel: r . r' >= 0. Start: the scenario state; end:
 the capture point at rest. Cost: integral of |F|^2 / 2 (the chapter's energy cost) + a small smoothing of T.
-The reel's set-point is the tension at P of a straight line moving with C (plant_core's formula), its
-feed-forward the plan's range acceleration. Trapezoidal collocation on a grid refined at the start; IPOPT.
+The reel's set-point is the planned tension (optionally plus the straight line's deceleration, measured
+worse), its feed-forward the plan's range acceleration. Trapezoidal collocation on a grid refined at the start; IPOPT.
 """
 from __future__ import annotations
 

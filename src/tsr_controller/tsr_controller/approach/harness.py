@@ -68,7 +68,7 @@ def fly(spec: FlightSpec, cfg: ctl.ApproachConfig | None = None, controller=None
     """One flight; returns the metrics (and, with record, the time series under 'series')."""
     nominal = Params()
     truth = nominal.replace(mu=nominal.mu * spec.mu_scale)
-    cfg = cfg or ctl.ApproachConfig(approach=spec.approach, t_f=spec.t_f)
+    cfg = cfg or ctl.default_config(spec.approach, spec.t_f)
     c0 = time.process_time()
     if controller is None:
         controller = ctl.build(cfg)

@@ -77,6 +77,8 @@ class ReelGains:
 
     k_T: float = 1.0  # tension gain: 1 N of tension error changes the deceleration of the line mass by k_T N
     k_v: float = 0.0  # [1/s] pay-out rate pulled toward C's range rate (limits the line piling up in a bow)
+    k_C: float = 10.0  # raise of the reel set-point per N that the measured tension at C lies below the floor
+    tau_C_s: float = 5.0  # low-pass time constant of the tension at C seen by that outer loop [s]
     tau_s: float = 1.0  # low-pass time constant of the measured reel tension [s] (keeps the law below the
     #                     line's axial modes, >= 6 rad/s here)
 
@@ -92,6 +94,8 @@ class ReelLaw:
         self.g, self.m_B, self.mu = gains, m_B, mu
         self.lower, self.upper, self.period = lower, upper, period
         self.t_filtered: float | None = None
+        self.t_c_filtered: float | None = None
+        self.floor_C = 0.0  # tension floor at C for the outer loop [N] (set by the controller)
 
     def command(self, inp, ref: Reference) -> float:
         t_p = inp.tension_P
@@ -100,7 +104,15 @@ class ReelLaw:
         else:
             self.t_filtered += (t_p - self.t_filtered) * min(1.0, self.period / self.g.tau_s)
         m = self.m_B + self.mu * inp.l0
-        a = ref.l0_ddot + self.g.k_T * (self.t_filtered - ref.tension_P) / m
+        t_ref = ref.tension_P
+        if self.g.k_C and inp.line_force_C is not None:
+            # a slack C end means line material is overtaking the robot: brake the line harder at the reel
+            t_c = math.hypot(*inp.line_force_C)
+            if self.t_c_filtered is None:
+                self.t_c_filtered = t_c
+            self.t_c_filtered += (t_c - self.t_c_filtered) * min(1.0, self.period / self.g.tau_C_s)
+            t_ref += self.g.k_C * max(0.0, self.floor_C - self.t_c_filtered)
+        a = ref.l0_ddot + self.g.k_T * (self.t_filtered - t_ref) / m
         if self.g.k_v:
             r = np.asarray(inp.r_C)
             a += self.g.k_v * (float(np.dot(r, inp.v_C)) / float(np.linalg.norm(r)) - inp.l0_dot)
