@@ -53,7 +53,7 @@ class ApproachConfig:
             ("attitude_zeta", self.attitude_zeta, 0.05, 5.0), ("tension_ref_N", self.tension_ref_N, 1e-4, 10.0),
             ("reel.k_T", self.reel.k_T, 0.0, 10.0), ("reel.tau_s", self.reel.tau_s, 1e-3, 1e3),
             ("reel.k_v", self.reel.k_v, 0.0, 5.0), ("reel.k_C", self.reel.k_C, 0.0, 1e3),
-            ("reel.tau_C_s", self.reel.tau_C_s, 1e-3, 1e3),
+            ("reel.tau_C_s", self.reel.tau_C_s, 1e-3, 1e3), ("reel.ceiling_C", self.reel.ceiling_C, 1.0, 1e3),
             ("min_line_force_N", self.min_line_force_N, 0.0, 10.0),
         ]
         for name, v, lo, hi in checks:

@@ -78,6 +78,7 @@ class ReelGains:
     k_T: float = 1.0  # tension gain: 1 N of tension error changes the deceleration of the line mass by k_T N
     k_v: float = 0.0  # [1/s] pay-out rate pulled toward C's range rate (limits the line piling up in a bow)
     k_C: float = 10.0  # raise of the reel set-point per N that the measured tension at C lies below the floor
+    ceiling_C: float = 4.0  # above ceiling_C x max(floor, planned T_C) the same loop lowers the set-point
     tau_C_s: float = 5.0  # low-pass time constant of the tension at C seen by that outer loop [s]
     tau_s: float = 1.0  # low-pass time constant of the measured reel tension [s] (keeps the law below the
     #                     line's axial modes, >= 6 rad/s here)
@@ -112,6 +113,9 @@ class ReelLaw:
                 self.t_c_filtered = t_c
             self.t_c_filtered += (t_c - self.t_c_filtered) * min(1.0, self.period / self.g.tau_C_s)
             t_ref += self.g.k_C * max(0.0, self.floor_C - self.t_c_filtered)
+            # a line pulling the robot harder than its thrust should fight: pay out
+            ceiling = self.g.ceiling_C * max(self.floor_C, float(np.hypot(*ref.line_force)))
+            t_ref -= self.g.k_C * max(0.0, self.t_c_filtered - ceiling)
         a = ref.l0_ddot + self.g.k_T * (self.t_filtered - t_ref) / m
         if self.g.k_v:
             r = np.asarray(inp.r_C)
