@@ -113,7 +113,8 @@ def fly(spec: FlightSpec, cfg: ctl.ApproachConfig | None = None, controller=None
     err = {round(r[0], 6): float(np.hypot(r[1] - cap[0], r[2] - cap[1])) for r in arr}
     out = {"approach": spec.approach, "t_f": spec.t_f, "variant": spec.variant, "n_beads": spec.n_beads,
            "EA_scale": spec.EA_scale, "mu_scale": spec.mu_scale, "alpha_s": spec.alpha_s, "seed": spec.seed,
-           "noise": spec.noise, "deviation": spec.deviation, "status": status, "reason": reason,
+           "noise": spec.noise, "deviation": spec.deviation, "load_cell": spec.load_cell, "status": status,
+           "reason": reason,
            "error_tf_m": err.get(round(spec.t_f, 6), math.nan),
            "error_tf20_m": err.get(round(spec.t_f + HOLD_S, 6), math.nan),
            "fuel_tf_Ns": fuel_tf, "fuel_total_Ns": fuel,
