@@ -79,12 +79,16 @@ def test_a_string_never_pushes_buckles_and_snaps_taut_again():
         plant.advance(u)
         reports.append(plant.tether_state())
         assert np.all(plant.beads.tension_min >= 0)
+        assert np.all(plant.beads.tension_max >= plant.beads.tension) and np.all(plant.beads.tension >= plant.beads.tension_min)
         assert np.all(np.isfinite(plant.tether_points()))
     slack = [r["slack"] for r in reports]
     assert any(slack[:250]) and plant.slack_steps > 50
     assert max(r["max_bow_m"] for r in reports) > 1.0  # it buckled
     assert reports[-1]["tension_C_N"] > 0.01 and not reports[-1]["slack"]  # and it is taut again
     assert max(r["max_tension_N"] for r in reports) < 1e3  # no blow-up at the snap
+    st = plant.tether_stats  # peaks over every substep bound the period-end extremes
+    assert st["max_substep_tension_C_N"] >= st["max_tension_C_N"] > 0
+    assert st["max_substep_tension_P_N"] >= st["max_tension_P_N"] > 0
 
 
 def _compare_with_straight(variant, mu, n_beads, t_end, x0):
