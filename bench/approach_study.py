@@ -2,11 +2,32 @@
 
   PYTHONPATH=... python bench/approach_study.py tradeoff   # free-flyer vs tether-aware, t_f x N
   PYTHONPATH=... python bench/approach_study.py robust     # strings and seeds not tuned on, t_f = 230 s
+  PYTHONPATH=... python bench/approach_study.py dispersed [runs]  # chapter_dispersions-like draws, no faults
 Each line: the FlightSpec fields and the metrics of tsr_controller.approach.harness.fly."""
 import json
 import sys
 
+import numpy as np
+
 from tsr_controller.approach import harness as h
+from tsr_plant.actuators import ActuatorConfig
+
+
+def dispersed(runs: int, approach: str = "tether-aware", seed: int = 20261220):
+    """Draws as src/tsr_controller/config/chapter_dispersions.yaml (1 sigma), faults excluded, on beads N = 20."""
+    rng = np.random.default_rng(seed)
+    for k in range(runs):
+        n = rng.normal
+        x0 = (n(0, 0.02), n(0, 0.1), n(0, 0.0175), n(0, 0.002), n(0, 0.0175), n(0, 0.005))
+        x0 = (x0[0], max(x0[1], -9.9), *x0[2:])
+        truth = (("m_B", n(2.0, 0.04)), ("I_B", n(0.1, 0.005)), ("d", n(0.3, 0.003)))
+        act = ActuatorConfig(thrust_scale=tuple(n(1.0, 0.03, 3)), misalignment_rad=tuple(n(0.0, 0.0087, 2)),
+                             deploy_accel_scale=n(1.0, 0.02), deploy_accel_bias_mps2=n(0.0, 0.001),
+                             command_drop_probability=rng.uniform(0.0, 0.05), seed=k)
+        bias = (0.0, 0.0, n(0, 1e-5), 0.0, n(0, 5e-4), 0.0)
+        yield h.FlightSpec(approach=approach, t_f=230.0, n_beads=20, mu_scale=n(1.0, 0.05), seed=k, truth=truth,
+                           actuator=act, sensor_bias=bias, latency_periods=int(rng.choice([0, 1, 2], p=[.5, .3, .2])),
+                           x0_offset=x0)
 
 
 def specs(which: str):
@@ -21,8 +42,10 @@ def specs(which: str):
                        {"mu_scale": 1.2}, {"alpha_s": 0.002}, {"alpha_s": 0.05}, {"seed": 1}, {"seed": 2},
                        {"seed": 3}, {"noise": False}, {"load_cell": False}):
                 yield h.FlightSpec(approach=a, t_f=230.0, **kw)
+    elif which == "dispersed":
+        yield from dispersed(int(sys.argv[2]) if len(sys.argv) > 2 else 30)
     else:
-        raise SystemExit(f"unknown study {which!r}: tradeoff | robust")
+        raise SystemExit(f"unknown study {which!r}: tradeoff | robust | dispersed")
 
 
 if __name__ == "__main__":

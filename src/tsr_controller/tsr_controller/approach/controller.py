@@ -33,6 +33,7 @@ class ApproachConfig:
     params: Params = dataclasses.field(default_factory=Params)  # what the controller believes
     control_period_s: float = 0.1
     thrust_max_N: float = 0.2  # per body axis (the plant's limit)
+    plan_thrust_max_N: float = 0.15  # |F| the tether-aware guidance may plan with (the rest is for feedback)
     deploy_accel_min: float = scenario.PLANT_LIMITS.deploy_accel_min  # [m/s^2]
     deploy_accel_max: float = scenario.PLANT_LIMITS.deploy_accel_max
     translation_w_rad_s: float = 0.25  # PD natural frequency on C's position error
@@ -48,7 +49,8 @@ class ApproachConfig:
             raise ApproachConfigError(f"approach {self.approach!r} not in {APPROACHES}")
         checks = [
             ("t_f", self.t_f, 1.0, 1e5), ("control_period_s", self.control_period_s, 1e-3, 10.0),
-            ("thrust_max_N", self.thrust_max_N, 1e-6, 100.0), ("translation_w_rad_s", self.translation_w_rad_s, 1e-4, 5.0),
+            ("thrust_max_N", self.thrust_max_N, 1e-6, 100.0),
+            ("plan_thrust_max_N", self.plan_thrust_max_N, 1e-6, 100.0), ("translation_w_rad_s", self.translation_w_rad_s, 1e-4, 5.0),
             ("translation_zeta", self.translation_zeta, 0.05, 5.0), ("attitude_w_rad_s", self.attitude_w_rad_s, 1e-3, 20.0),
             ("attitude_zeta", self.attitude_zeta, 0.05, 5.0), ("tension_ref_N", self.tension_ref_N, 1e-4, 10.0),
             ("reel.k_T", self.reel.k_T, 0.0, 10.0), ("reel.tau_s", self.reel.tau_s, 1e-3, 1e3),

@@ -108,7 +108,7 @@ class TetherAwareReference:
         self.line_inertia = line_inertia
         p = cfg.params
         self.m, self.w, self.mu = p.m_B, p.omega, p.mu
-        self.g = guidance or BrakeGuidanceConfig(tension_floor_N=cfg.tension_ref_N)
+        self.g = guidance or BrakeGuidanceConfig(tension_floor_N=cfg.tension_ref_N, thrust_max_N=cfg.plan_thrust_max_N)
         self.r_f = np.asarray(r_f, float)
         self.solution = s = plan(cfg.t_f, r0, v0, r_f, p.m_B, p.omega, self.g)
         self._t, self._x, self._xd = s["t"], s["x"], s["xdot"]

@@ -46,16 +46,24 @@ class FlightSpec:
     seed: int = 0
     load_cell: bool = True  # line force at C measured (perfect); False: the controller goes without
     substeps: int = 20
+    # dispersions (bench/approach_study.py dispersed): the controller keeps the nominal model
+    truth: tuple = ()  # (name, value) pairs of tsr_plant.model.Params for the plant only (m_B, I_B, d, ...)
+    actuator: ActuatorConfig = ActuatorConfig()  # thrust scale, misalignment, deploy scale/bias, drops
+    sensor_bias: tuple = (0.0,) * 6  # [l, l_dot, theta, theta_dot, phi, phi_dot]
+    latency_periods: int = 0
+    x0_offset: tuple = (0.0,) * 6  # added to the initial state (after the chapter's deviations)
 
 
 def build_plant(spec: FlightSpec, truth: Params):
-    x0 = scenario.initial_state(deviation=spec.deviation)
+    x0 = scenario.initial_state(deviation=spec.deviation) + np.asarray(spec.x0_offset, float)
     tether = TetherConfig(EA_N=TetherConfig().EA_N * spec.EA_scale, alpha_s=spec.alpha_s, n_beads=spec.n_beads,
                           substeps=spec.substeps)
     cfg = PlantConfig(variant=spec.variant, params=truth, initial_state=tuple(x0), end_time_s=spec.t_f + HOLD_S,
                       tether=tether)
     noise = SENSOR_NOISE if spec.noise else (0.0,) * 6
-    return Plant(cfg), Sensor(SensorConfig(noise_std=noise, seed=spec.seed)), Actuators(ActuatorConfig())
+    sensor = Sensor(SensorConfig(noise_std=noise, bias=spec.sensor_bias, latency_periods=spec.latency_periods,
+                                 seed=spec.seed))
+    return Plant(cfg), sensor, Actuators(spec.actuator)
 
 
 def deployer_readings(plant) -> tuple[float, float, float]:
@@ -67,7 +75,7 @@ def deployer_readings(plant) -> tuple[float, float, float]:
 def fly(spec: FlightSpec, cfg: ctl.ApproachConfig | None = None, controller=None, record: bool = False) -> dict:
     """One flight; returns the metrics (and, with record, the time series under 'series')."""
     nominal = Params()
-    truth = nominal.replace(mu=nominal.mu * spec.mu_scale)
+    truth = nominal.replace(mu=nominal.mu * spec.mu_scale).replace(**dict(spec.truth))
     cfg = cfg or ctl.default_config(spec.approach, spec.t_f)
     c0 = time.process_time()
     if controller is None:
@@ -176,6 +184,9 @@ def main(argv=None) -> int:
     except (ModelError, ctl.ApproachConfigError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # the guidance has no solution (GuidanceError): a result, not bad input
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     print(json.dumps(out) if a.json else "\n".join(f"{k}: {v}" for k, v in out.items()))
     return 0
 
