@@ -106,6 +106,7 @@ def test_a_sweep_flies_each_point_with_common_random_numbers_and_reports_the_env
     assert [e["point"] for e in rep["envelope"]] == [{"mu": 0.0045}, {"mu": 0.009}]
     assert all(e["runs"] == 3 for e in rep["envelope"]) and (out / "report" / "envelope.png").stat().st_size > 1000
     assert "mu" not in [e["name"] for e in rep["sensitivity"]]
+    assert "mu=0.009: " in campaign_report.format_report(rep)
     assert campaign.main(["replay", "4", "--out", str(out), "--print-argv"]) == 0
     argv = json.loads(capsys.readouterr().out)
     assert "mu=0.009" in argv
