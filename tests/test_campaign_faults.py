@@ -68,6 +68,31 @@ def test_a_killed_scheduler_leaves_runs_outstanding_never_failed_and_resume_comp
     assert same(rows(out), rows(fresh))
 
 
+def test_a_killed_worker_loses_no_run_and_changes_no_row(tmp_path):
+    """kill -9 of one of two workers: Dask gives its tasks to the other; every run has its row, as undisturbed."""
+    path = write(tmp_path, dict(TINY, runs=80))
+    out = tmp_path / "out"
+    cluster = start_cluster(tmp_path, workers=2)
+    addr, procs = next(cluster)
+    try:
+        proc = subprocess.Popen([str(VENV_BIN / "tsr-campaign"), "run", str(path), "--scheduler", addr, "--out",
+                                 str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            _wait_for_rows(out, 3, proc)
+            procs["workers"][0].kill()
+            _, err = proc.communicate(timeout=300)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    finally:
+        cluster.close()
+    assert proc.returncode == 0 and "Traceback" not in err, err[-2000:]
+    fresh = tmp_path / "fresh"
+    assert campaign.main([str(path), "--workers", "0", "--out", str(fresh), "--json", "--quiet"]) == 0
+    assert same(rows(out), rows(fresh))
+
+
 def test_a_worker_running_other_code_is_refused(tiny, tmp_path, capsys):
     """A worker importing a tsr_sil whose source differs (one comment) has another code version."""
     import tsr_sil
