@@ -39,9 +39,15 @@ PARAMS = (
 )
 
 
+def _latched(offered: QoSProfile) -> bool:
+    """A latched topic (plan, status): transient-local with a history of one. The lockstep streams are
+    transient-local too (a late match still gets t = 0) but deep: they are streams, not latched values."""
+    return offered.durability == DurabilityPolicy.TRANSIENT_LOCAL and offered.depth <= 1
+
+
 def _live_qos(offered: QoSProfile) -> QoSProfile:
     """Same reliability and durability as offered (latched topics arrive late too), keep-last LIVE_DEPTH."""
-    depth = 1 if offered.durability == DurabilityPolicy.TRANSIENT_LOCAL else LIVE_DEPTH
+    depth = 1 if _latched(offered) else LIVE_DEPTH
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=offered.reliability,
                       durability=offered.durability)
 
@@ -71,8 +77,7 @@ class FoxgloveBridge(Node):
             # every channel exists before the server accepts a client (LiveSink.__init__)
             self.sink = LiveSink(port=values["port"], host=values["host"],  # LiveError: port in use, bad host
                                  topics={t: T.TOPIC_TYPES[t][0] for t in self.topics},
-                                 latched=[t for t in self.topics
-                                          if T.TOPIC_TYPES[t][1].durability == DurabilityPolicy.TRANSIENT_LOCAL])
+                                 latched=[t for t in self.topics if _latched(T.TOPIC_TYPES[t][1])])
         except BaseException:
             super().destroy_node()  # a refused start leaves no node behind in the caller's context
             raise
