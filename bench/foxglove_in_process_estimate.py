@@ -5,9 +5,11 @@ websockets client subscribed to every channel. Modes, each run in its own proces
   no_bag     the default run (EventsExecutor, no recorder)
   recorder   `--bag` (SingleThreadedExecutor + BagRecorder)
   bridge     `--bag` slot holding the bridge (SingleThreadedExecutor + FoxgloveBridge)
+  bridge_events  no `--bag`; the bridge is added to the runner's EventsExecutor loop when that is made
+             (the executor that flies the default run), as `tsr-sil --foxglove` can host it
 Not a bench_*.py: `make bench` does not run it; bench_foxglove.py measures `--foxglove` itself once it exists.
 
-    python bench/foxglove_in_process_estimate.py [REPS]
+    python bench/foxglove_in_process_estimate.py [REPS [MODE,MODE,...]]
 """
 import json
 import os
@@ -32,6 +34,23 @@ def one_run(mode, plan, tmp):
     client = None
     if mode in ("recorder", "bridge"):
         argv += ["--bag", os.path.join(tmp, f"{mode}.mcap")]
+    if mode == "bridge_events":
+        import rclpy.experimental
+        from bench_foxglove import CountingClient, free_port
+
+        from tsr_msgs_py.foxglove_bridge import start_bridge
+
+        port = free_port()
+        make_events_executor = rclpy.experimental.EventsExecutor  # a factory in rclpy 7.1.6, not a class
+
+        def loop_with_bridge(*a, **k):
+            executor = make_events_executor(*a, **k)
+            executor.add_node(start_bridge(port))  # left to the process end (this run only)
+            return executor
+
+        rclpy.experimental.EventsExecutor = loop_with_bridge
+        client = CountingClient(port)
+        client.start()
     if mode == "bridge":
         from bench_foxglove import CountingClient, free_port
 
@@ -69,8 +88,8 @@ def main():
     plan = os.path.join(tmp, "plan.npz")
     subprocess.run([sys.executable, "-m", "tsr_planner.cli", "--out", plan, "--quiet"], check=True,
                    stdout=subprocess.DEVNULL)
-    modes = ("no_bag", "recorder", "bridge")
-    rtf, received = {m: [] for m in modes}, []
+    modes = tuple(sys.argv[2].split(",")) if len(sys.argv) > 2 else ("no_bag", "recorder", "bridge", "bridge_events")
+    rtf, received = {m: [] for m in modes}, {m: [] for m in modes}
     for _ in range(reps):
         for m in modes:
             out = subprocess.run([sys.executable, __file__, "--one", m, plan, tmp], capture_output=True, text=True,
@@ -80,15 +99,14 @@ def main():
             line = json.loads(out.stdout.strip().splitlines()[-1])
             rtf[m].append(line["real_time_factor"])
             if "client_received_state" in line:
-                received.append([line["steps"] + 1, line["client_received_state"]])
+                received[m].append([line["steps"] + 1, line["client_received_state"]])
     med = {m: statistics.median(v) for m, v in rtf.items()}
     for m in modes:
         print(json.dumps({"bench": "foxglove_in_process_estimate", "mode": m, "runs": reps,
                           "median_real_time_factor": round(med[m], 1), "min_real_time_factor": round(min(rtf[m]), 1),
                           "max_real_time_factor": round(max(rtf[m]), 1),
-                          "slowdown_vs_no_bag": round(med["no_bag"] / med[m], 3),
-                          "slowdown_vs_recorder": round(med["recorder"] / med[m], 3),
-                          **({"state_published_received": received} if m == "bridge" else {})}), flush=True)
+                          **{f"slowdown_vs_{b}": round(med[b] / med[m], 3) for b in ("no_bag", "recorder") if b in med},
+                          **({"state_published_received": received[m]} if received.get(m) else {})}), flush=True)
 
 
 if __name__ == "__main__":
