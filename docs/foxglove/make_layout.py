@@ -75,9 +75,11 @@ def layout():
             series(f"{T.APPLIED_COMMAND}.effort[0]", "l̈0 applied", APPLIED, lineStyle="dashed")], "[m/s²]"),
         "3D!orbital": {
             "followTf": FRAME_ID, "followMode": "follow-none",
-            # the motion is in the orbital x-z plane: look along y from the side, P at the origin
-            "cameraState": {"perspective": True, "distance": 3500.0, "phi": 90.0, "thetaOffset": 0.0,
-                            "targetOffset": [700.0, 0.0, 0.0], "fovy": 45.0, "near": 1.0, "far": 100000.0},
+            # the motion is in the orbital x-z plane (P at the origin, C ends near (1000, 0, -1000) m on the
+            # chapter scenario): phi 90 deg, theta 0 puts the camera on -y looking along +y with z up (the
+            # app's camera: spherical (distance, phi, -theta) turned by +90 deg about x), 1.8 km from the middle
+            "cameraState": {"perspective": True, "distance": 1800.0, "phi": 90.0, "thetaOffset": 0.0,
+                            "targetOffset": [500.0, 0.0, -500.0], "fovy": 45.0, "near": 1.0, "far": 100000.0},
             "topics": {T.TETHER_MARKER: {"visible": True},
                        T.ROBOT_POSE: {"visible": True, "type": "arrow", "arrowScale": [60.0, 12.0, 12.0],
                                       "color": APPLIED}},
