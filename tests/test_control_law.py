@@ -24,10 +24,10 @@ def test_closed_loop_linearization_is_stable_along_the_reference(schedule, mode)
 class PrintedDistribution(TrackingController):
     """The chapter's printed R_d (F_Bz = +cos(phi - theta) v_theta) with the law's sign."""
 
-    def feedback(self, x, x_ref):
-        du, e = super().feedback(x, x_ref)
-        du[2] = -du[2]
-        return du, e
+    def command(self, x, x_ref, u_ref):
+        out = super().command(x, x_ref, u_ref)
+        out.u_unsaturated[2] = 2 * u_ref[2] - out.u_unsaturated[2]  # u*_z - (-cos) v_theta -> u*_z - cos v_theta
+        return out
 
 
 def test_printed_distribution_matrix_destabilizes_the_theta_loop():

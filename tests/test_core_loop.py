@@ -12,39 +12,76 @@ os.environ.setdefault("TSR_PLAN_CACHE", tempfile.mkdtemp(prefix="tsr_plan_cache_
 from reference_trajectory import simulated_reference
 from tsr_sil import core_loop, sil
 from tsr_controller.control_law import CONSTANT_GAINS, SCHEDULED_GAINS, TrackingController
-from tsr_controller.tracking import FastLaw, FastReference, Tracker, stamp_time
+from tsr_controller.tracking import Tracker, stamp_time
 from tsr_plant import actuators
 
 
-# ------------------------------------------------------------------ the scalar hot path is the numpy definition
+# ------------------------------------------------------------------ the law and the sampling against numpy oracles
+def _law_oracle(law, x, x_ref, u_ref):
+    """u = clip(u* - R_d K_PD (x - x*)) written with numpy vectors (control_law's module doc), for comparison."""
+    g, p = law.gains, law.params
+    e = np.asarray(x, float) - np.asarray(x_ref, float)
+    inertia = (p.m_B + p.mu * x[0] / 3) * x[0]
+    k_pth, k_dth = (g.k_pth * inertia, g.k_dth * inertia) if law.schedule == "scheduled" else (g.k_pth, g.k_dth)
+    v_l, v_th, v_ph = g.k_pl * e[0] + g.k_dl * e[1], k_pth * e[2] + k_dth * e[3], g.k_pph * e[4] + g.k_dph * e[5]
+    s, c = math.sin(x[4] - x[2]), math.cos(x[4] - x[2])
+    du = -np.array([v_l, s * v_th, -c * v_th, v_ph])
+    if law.mode == "coordinated":
+        m_star = p.m_B + p.mu * x[0] / 3
+        du[3] += (c * -v_th * p.d * (p.m_B / m_star - 1) - p.m_B * p.d * s * -v_l) / p.d_M
+    raw = np.asarray(u_ref, float) + du
+    return np.clip(raw, law.lower, law.upper), raw, e
+
+
 @pytest.mark.parametrize("schedule,mode", [("scheduled", "coordinated"), ("scheduled", "traditional"),
                                            ("constant", "coordinated"), ("constant", "traditional")])
-def test_fast_law_is_bit_identical_to_the_numpy_law(schedule, mode):
+def test_the_law_is_the_vector_formula_and_its_array_form_is_its_scalar_form(schedule, mode):
     law = TrackingController(SCHEDULED_GAINS if schedule == "scheduled" else CONSTANT_GAINS, schedule, mode)
-    fast = FastLaw(law)
     rng = np.random.default_rng(1)
     for _ in range(500):
         x_ref = np.array([rng.uniform(1, 1500), rng.normal(0, 5), rng.normal(0, 0.5), rng.normal(0, 0.01),
                           rng.normal(0, 0.02), rng.normal(0, 0.01)])
         x = x_ref + rng.normal(0, 1, 6) * np.array([1.0, 0.5, 0.05, 0.01, 0.02, 0.02])
         u_ref = rng.uniform(-0.15, 0.15, 4)
-        ref = law.command(x, x_ref, u_ref)
-        u, raw, sat, e = fast.command(tuple(x), tuple(x_ref), tuple(u_ref))
-        assert np.array_equal(np.array(u), ref.u) and np.array_equal(np.array(raw), ref.u_unsaturated)
-        assert np.array_equal(np.array(sat), ref.saturated) and np.array_equal(np.array(e), ref.error)
+        out = law.command(x, x_ref, u_ref)
+        u, raw, e = _law_oracle(law, x, x_ref, u_ref)
+        np.testing.assert_allclose(out.u_unsaturated, raw, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(out.u, u, rtol=1e-12, atol=1e-15)
+        assert np.array_equal(out.error, e) and np.array_equal(out.saturated, out.u != out.u_unsaturated)
+        t_u, t_raw, t_sat, t_e = law.command_tuple(tuple(x), tuple(x_ref), tuple(u_ref))
+        assert np.array_equal(np.array(t_u), out.u) and np.array_equal(np.array(t_raw), out.u_unsaturated)
+        assert np.array_equal(np.array(t_sat), out.saturated) and np.array_equal(np.array(t_e), out.error)
 
 
-def test_fast_reference_is_bit_identical_to_trajectory_sample():
+def _sample_oracle(traj, t):
+    """Cubic Hermite on (x, xdot) / linear u, held at the ends, written with numpy (views.Sampler's doc)."""
+    tt = traj.t
+    if t <= tt[0]:
+        return traj.x[0], traj.u[0]
+    if t >= tt[-1]:
+        return traj.x[-1], traj.u[-1]
+    k = int(np.searchsorted(tt, t, side="right")) - 1
+    h = tt[k + 1] - tt[k]
+    s = (t - tt[k]) / h
+    u = (1 - s) * traj.u[k] + s * traj.u[k + 1]
+    if traj.xdot is None:
+        return (1 - s) * traj.x[k] + s * traj.x[k + 1], u
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    return h00 * traj.x[k] + h10 * h * traj.xdot[k] + h01 * traj.x[k + 1] + h11 * h * traj.xdot[k + 1], u
+
+
+def test_trajectory_sampling_is_the_hermite_formula_and_one_implementation():
     traj = simulated_reference(20.0)
-    fast = FastReference(traj)
+    assert traj.sampler is traj.sampler  # built once per trajectory
     rng = np.random.default_rng(2)
     for t in [-1.0, 0.0, 20.0, 25.0, *rng.uniform(0, 20, 500), *np.arange(0, 20, 0.05)]:
         x, u = traj.sample(float(t))
-        assert np.array_equal(np.array(fast.state(float(t))), x) and np.array_equal(np.array(fast.input(float(t))), u)
+        xo, uo = _sample_oracle(traj, float(t))
+        assert np.array_equal(x, xo) and np.array_equal(u, uo)
+        assert np.array_equal(np.array(traj.sampler.state(float(t))), x)
     no_rates = type(traj)(traj.t, traj.x, traj.u, None)
-    fast = FastReference(no_rates)
     for t in rng.uniform(0, 20, 100):
-        assert np.array_equal(np.array(fast.state(float(t))), no_rates.sample(float(t))[0])
+        assert np.array_equal(no_rates.sample(float(t))[0], _sample_oracle(no_rates, float(t))[0])
 
 
 def test_tracker_modes_and_safe_commands():

@@ -1,4 +1,4 @@
-"""The tracking law u = u* - R_d K_PD (x - x*) (eq. 5.35 with signs fixed), pure numpy.
+"""The tracking law u = u* - R_d K_PD (x - x*) (eq. 5.35 with signs fixed): one implementation, on Python floats.
 
 Loops (chapter section 5.2.3):
   l loop      v_l     = k_pl  dl     + k_dl  dl_dot          -> l_ddot0        [m/s^2]
@@ -59,6 +59,9 @@ class ControlOutput:
 
 
 class TrackingController:
+    """The law. One implementation, `command_tuple`, on Python floats (it runs every control period of every
+    run: a 6-vector through numpy would cost ~1 us per operation); `command` is the same with arrays."""
+
     def __init__(self, gains: Gains | None = None, schedule: str = "scheduled", mode: str = "coordinated",
                  params: model.Params | None = None, limits: scenario.InputLimits = scenario.PLANT_LIMITS):
         if schedule not in SCHEDULES:
@@ -69,37 +72,47 @@ class TrackingController:
         self.gains = gains or (SCHEDULED_GAINS if schedule == "scheduled" else CONSTANT_GAINS)
         self.params = params or model.Params()
         self.lower, self.upper = limits.lower, limits.upper
+        self._lo = tuple(float(v) for v in self.lower)
+        self._hi = tuple(float(v) for v in self.upper)
+        g, p = self.gains, self.params  # frozen: read once, not every period
+        self._gains = (g.k_pl, g.k_dl, g.k_pth, g.k_dth, g.k_pph, g.k_dph)
+        self._body = (p.m_B, p.mu, p.d, p.d_M)
+        self._scheduled, self._coordinated = schedule == "scheduled", mode == "coordinated"
 
-    def theta_gains(self, l: float) -> tuple[float, float]:
-        g = self.gains
-        if self.schedule == "constant":
-            return g.k_pth, g.k_dth
-        inertia = (self.params.m_B + self.params.mu * l / 3) * l
-        return g.k_pth * inertia, g.k_dth * inertia
-
-    def feedback(self, x: np.ndarray, x_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Feedback term -R_d K_PD (x - x*), and the error x - x*."""
-        g, p = self.gains, self.params
-        e = np.asarray(x, dtype=float) - np.asarray(x_ref, dtype=float)
-        k_pth, k_dth = self.theta_gains(float(x[0]))
-        v_l = g.k_pl * e[0] + g.k_dl * e[1]
-        v_th = k_pth * e[2] + k_dth * e[3]
-        v_ph = g.k_pph * e[4] + g.k_dph * e[5]
+    def command_tuple(self, x, x_ref, u_ref) -> tuple[tuple, tuple, tuple, tuple]:
+        """(u, u_unsaturated, saturated, error) as tuples, for x, x* (6 floats each) and u* (4 floats)."""
+        k_pl, k_dl, k_pth, k_dth, k_pph, k_dph = self._gains
+        m_B, mu, d, d_M = self._body
+        e0, e1, e2, e3, e4, e5 = (x[0] - x_ref[0], x[1] - x_ref[1], x[2] - x_ref[2], x[3] - x_ref[3],
+                                  x[4] - x_ref[4], x[5] - x_ref[5])
+        l = x[0]
+        m_star = m_B + mu * l / 3  # the theta loop's mass; its inertia is m* l
+        if self._scheduled:  # keep the theta loop's natural frequency and damping as l grows
+            k_pth, k_dth = k_pth * (m_star * l), k_dth * (m_star * l)
+        v_l = k_pl * e0 + k_dl * e1  # l loop      -> l_ddot0
+        v_th = k_pth * e2 + k_dth * e3  # theta loop  -> F_Bx, F_Bz along the tether normal (R_d)
+        v_ph = k_pph * e4 + k_dph * e5  # phi loop    -> F_M
         s, c = math.sin(x[4] - x[2]), math.cos(x[4] - x[2])
-        du = -np.array([v_l, s * v_th, -c * v_th, v_ph])
-        if self.mode == "coordinated":
+        du3 = -v_ph
+        if self._coordinated:
             # make the feedback theta force and deploy acceleration leave phi_ddot unchanged (2x2 mass
             # matrix of eqs. 5.27-5.28): F_M d_M = c f_theta d (m_B / m* - 1) - m_B d s a_l
             f_theta, a_l = -v_th, -v_l
-            m_star = p.m_B + p.mu * float(x[0]) / 3
-            du[3] += (c * f_theta * p.d * (p.m_B / m_star - 1) - p.m_B * p.d * s * a_l) / p.d_M
-        return du, e
+            du3 += (c * f_theta * d * (m_B / m_star - 1) - m_B * d * s * a_l) / d_M
+        r0, r1, r2, r3 = u_ref[0] + -v_l, u_ref[1] + -(s * v_th), u_ref[2] + -(-c * v_th), u_ref[3] + du3
+        lo, hi = self._lo, self._hi
+        # as np.clip: NaN propagates (comparisons with NaN are false), else min(max(v, lo), hi)
+        u0 = hi[0] if r0 > hi[0] else (lo[0] if r0 < lo[0] else r0)
+        u1 = hi[1] if r1 > hi[1] else (lo[1] if r1 < lo[1] else r1)
+        u2 = hi[2] if r2 > hi[2] else (lo[2] if r2 < lo[2] else r2)
+        u3 = hi[3] if r3 > hi[3] else (lo[3] if r3 < lo[3] else r3)
+        return ((u0, u1, u2, u3), (r0, r1, r2, r3), (u0 != r0, u1 != r1, u2 != r2, u3 != r3),
+                (e0, e1, e2, e3, e4, e5))
 
     def command(self, x, x_ref, u_ref) -> ControlOutput:
-        du, e = self.feedback(x, x_ref)
-        u_raw = np.asarray(u_ref, dtype=float) + du
-        u = np.clip(u_raw, self.lower, self.upper)
-        return ControlOutput(u, u_raw, u != u_raw, e)
+        u, raw, sat, e = self.command_tuple(tuple(float(v) for v in x), tuple(float(v) for v in x_ref),
+                                            tuple(float(v) for v in u_ref))
+        return ControlOutput(np.array(u), np.array(raw), np.array(sat), np.array(e))
 
 
 def linearized_closed_loop(controller: TrackingController, x_ref, u_ref, variant="coupled", eps=1e-6):

@@ -1,4 +1,4 @@
-"""The controller's per-state decision, pure (no ROS): one definition for `controller_node` and `core_loop`.
+"""The controller's per-state decision, pure (no ROS): one definition for `controller_node` and the core loop.
 
 Given the state x received for simulated time t and the trajectory (or None), `Tracker.decide` returns the
 command and the mode:
@@ -7,21 +7,18 @@ command and the mode:
                  or the law gave a non-finite command
   tracking       tau = t - start_time <= t_f: x* = x*(tau), u* = u*(tau + period / 2) (capped at t_f)
   holding_final  tau > t_f: x* = the final planned state, u* = 0
-then u = clip(u* - R_d K_PD (x - x*)) (tsr_controller.control_law). Because both the ROS node and the
-plain-Python core loop call this, they compute bit-identical commands for identical inputs by construction.
-
-Speed: the reference sampling and the law are evaluated with Python scalars (a 6-vector through numpy costs
-~1 us per operation); every expression keeps the operation order of `Trajectory.sample` and
-`TrackingController.command`, so the result is bit-identical to them (tests/test_core_loop.py checks it
-on random states against the numpy definitions).
+then u = clip(u* - R_d K_PD (x - x*)) (tsr_controller.control_law). The reference is sampled by the trajectory's
+own `Sampler` (tsr_msgs_py.views) and the law is `TrackingController.command_tuple`: one implementation each,
+on Python floats, so the ROS node and the plain-Python core loop compute bit-identical commands.
 """
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import math
 
 import numpy as np
+
+from tsr_msgs_py.views import Sampler
 
 from .control_law import TrackingController
 
@@ -41,124 +38,24 @@ class Decision:
     problem: str = ""  # why a safe command (invalid_state)
 
 
-class FastReference:
-    """`Trajectory.sample` on Python lists: same arithmetic, same order, bit-identical results."""
-
-    def __init__(self, trajectory):
-        self.trajectory = trajectory
-        self.t = [float(v) for v in trajectory.t]
-        self.x = [tuple(float(v) for v in row) for row in trajectory.x]
-        self.u = [tuple(float(v) for v in row) for row in trajectory.u]
-        self.xd = None if trajectory.xdot is None else [tuple(float(v) for v in row) for row in trajectory.xdot]
-        self.start_time = float(trajectory.start_time)
-        self.t_end = self.t[-1]
-
-    def state(self, t: float) -> tuple:
-        """x*(t) at trajectory time t (held at the ends)."""
-        tt = self.t
-        if t <= tt[0]:
-            return self.x[0]
-        if t >= tt[-1]:
-            return self.x[-1]
-        k = bisect.bisect_right(tt, t) - 1
-        t0 = tt[k]
-        h = tt[k + 1] - t0
-        s = (t - t0) / h
-        xa, xb = self.x[k], self.x[k + 1]
-        if self.xd is None:
-            a = 1 - s
-            return (a * xa[0] + s * xb[0], a * xa[1] + s * xb[1], a * xa[2] + s * xb[2],
-                    a * xa[3] + s * xb[3], a * xa[4] + s * xb[4], a * xa[5] + s * xb[5])
-        s2, s3 = s**2, s**3
-        h00, h10 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s
-        h01, h11 = -2 * s3 + 3 * s2, s3 - s2
-        ha, hb = h10 * h, h11 * h
-        da, db = self.xd[k], self.xd[k + 1]
-        return (h00 * xa[0] + ha * da[0] + h01 * xb[0] + hb * db[0],
-                h00 * xa[1] + ha * da[1] + h01 * xb[1] + hb * db[1],
-                h00 * xa[2] + ha * da[2] + h01 * xb[2] + hb * db[2],
-                h00 * xa[3] + ha * da[3] + h01 * xb[3] + hb * db[3],
-                h00 * xa[4] + ha * da[4] + h01 * xb[4] + hb * db[4],
-                h00 * xa[5] + ha * da[5] + h01 * xb[5] + hb * db[5])
-
-    def input(self, t: float) -> tuple:
-        """u*(t), linear between samples (held at the ends)."""
-        tt = self.t
-        if t <= tt[0]:
-            return self.u[0]
-        if t >= tt[-1]:
-            return self.u[-1]
-        k = bisect.bisect_right(tt, t) - 1
-        t0 = tt[k]
-        s = (t - t0) / (tt[k + 1] - t0)
-        ua, ub = self.u[k], self.u[k + 1]
-        a = 1 - s
-        return (a * ua[0] + s * ub[0], a * ua[1] + s * ub[1], a * ua[2] + s * ub[2], a * ua[3] + s * ub[3])
-
-
-class FastLaw:
-    """`TrackingController.command` with Python scalars (bit-identical; see the module doc)."""
-
-    def __init__(self, law: TrackingController):
-        self.law = law
-        g, p = law.gains, law.params
-        self.k_pl, self.k_dl, self.k_pth, self.k_dth = g.k_pl, g.k_dl, g.k_pth, g.k_dth
-        self.k_pph, self.k_dph = g.k_pph, g.k_dph
-        self.scheduled = law.schedule != "constant"
-        self.coordinated = law.mode == "coordinated"
-        self.m_B, self.mu, self.d, self.d_M = p.m_B, p.mu, p.d, p.d_M
-        self.lower = tuple(float(v) for v in law.lower)
-        self.upper = tuple(float(v) for v in law.upper)
-
-    def command(self, x, x_ref, u_ref):
-        """(u, u_unsaturated, saturated, error) as tuples."""
-        e0, e1, e2, e3, e4, e5 = (x[0] - x_ref[0], x[1] - x_ref[1], x[2] - x_ref[2], x[3] - x_ref[3],
-                                  x[4] - x_ref[4], x[5] - x_ref[5])
-        l = x[0]
-        if self.scheduled:
-            inertia = (self.m_B + self.mu * l / 3) * l
-            k_pth, k_dth = self.k_pth * inertia, self.k_dth * inertia
-        else:
-            k_pth, k_dth = self.k_pth, self.k_dth
-        v_l = self.k_pl * e0 + self.k_dl * e1
-        v_th = k_pth * e2 + k_dth * e3
-        v_ph = self.k_pph * e4 + self.k_dph * e5
-        s, c = math.sin(x[4] - x[2]), math.cos(x[4] - x[2])
-        du3 = -v_ph
-        if self.coordinated:
-            f_theta, a_l = -v_th, -v_l
-            m_star = self.m_B + self.mu * l / 3
-            du3 += (c * f_theta * self.d * (self.m_B / m_star - 1) - self.m_B * self.d * s * a_l) / self.d_M
-        r0, r1, r2, r3 = u_ref[0] + -v_l, u_ref[1] + -(s * v_th), u_ref[2] + -(-c * v_th), u_ref[3] + du3
-        lo, hi = self.lower, self.upper
-        # np.clip: NaN propagates (comparisons with NaN are false); otherwise min(max(v, lo), hi)
-        u0 = hi[0] if r0 > hi[0] else (lo[0] if r0 < lo[0] else r0)
-        u1 = hi[1] if r1 > hi[1] else (lo[1] if r1 < lo[1] else r1)
-        u2 = hi[2] if r2 > hi[2] else (lo[2] if r2 < lo[2] else r2)
-        u3 = hi[3] if r3 > hi[3] else (lo[3] if r3 < lo[3] else r3)
-        return ((u0, u1, u2, u3), (r0, r1, r2, r3), (u0 != r0, u1 != r1, u2 != r2, u3 != r3),
-                (e0, e1, e2, e3, e4, e5))
-
-
 class Tracker:
     """The controller's decision for one state (see the module doc). Pure: no ROS, no clock, no I/O."""
 
     def __init__(self, law: TrackingController, control_period_s: float, safe_deploy_accel: float = 0.0,
                  trajectory=None):
         self.law = law
-        self._fast = FastLaw(law)
+        self._command = law.command_tuple
         self.control_period_s = float(control_period_s)
         self.safe_deploy_accel = float(safe_deploy_accel)
         self.trajectory = None
-        self._ref: FastReference | None = None
+        self._ref: Sampler | None = None
         if trajectory is not None:
             self.set_trajectory(trajectory)
 
-    def set_trajectory(self, trajectory, reference: FastReference | None = None) -> None:
-        """Track `trajectory` (reference: its FastReference, if already built)."""
+    def set_trajectory(self, trajectory) -> None:
+        """Track `trajectory` (a tsr_msgs_py.views.Trajectory; its sampler is built once per trajectory)."""
         self.trajectory = trajectory
-        self._ref = reference if reference is not None and reference.trajectory is trajectory else \
-            FastReference(trajectory)
+        self._ref = trajectory.sampler if hasattr(trajectory, "sampler") else Sampler(trajectory)
 
     def safe_command(self) -> np.ndarray:
         return np.array([self.safe_deploy_accel, 0.0, 0.0, 0.0])
@@ -192,7 +89,7 @@ class Tracker:
             return Decision(self.safe_command(), "waiting")
         xs = tuple(float(v) for v in x)
         mode, x_ref, u_ref = self.reference(t)
-        u, _raw, sat, e = self._fast.command(xs, x_ref, u_ref)
+        u, _raw, sat, e = self._command(xs, x_ref, u_ref)
         if not all(math.isfinite(v) for v in u):
             return Decision(self.safe_command(), "invalid_state",
                             problem=f"invalid state: non-finite command {list(u)} for state {list(xs)}")
@@ -209,7 +106,7 @@ class Tracker:
             mode = "invalid_state" if self.check_state(x) else "waiting"
             return (self.safe_deploy_accel, 0.0, 0.0, 0.0), mode, None, None
         mode, x_ref, u_ref = self.reference(t)
-        u, _raw, sat, _e = self._fast.command(x, x_ref, u_ref)
+        u, _raw, sat, _e = self._command(x, x_ref, u_ref)
         if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2]) and math.isfinite(u[3])):
             return (self.safe_deploy_accel, 0.0, 0.0, 0.0), "invalid_state", None, None
         return u, mode, sat, x_ref

@@ -25,8 +25,15 @@ def points_c_b(x: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def tracking_errors(t: np.ndarray, x: np.ndarray, trajectory) -> np.ndarray:
-    """x - x*(t) (N, 6), the reference sampled at t - trajectory.start_time."""
-    ref = np.array([trajectory.sample(float(tk) - trajectory.start_time)[0] for tk in t])
+    """x - x*(t) (N, 6), the reference sampled at t - trajectory.start_time (the trajectory's own Sampler when it
+    has one: the same numbers as sample(), without an array per state)."""
+    start = trajectory.start_time
+    sampler = getattr(trajectory, "sampler", None)
+    if sampler is not None:
+        state = sampler.state
+        ref = np.array([state(tk - start) for tk in t.tolist()]).reshape(-1, 6)
+    else:
+        ref = np.array([trajectory.sample(float(tk) - start)[0] for tk in t]).reshape(-1, 6)
     return x - ref
 
 

@@ -10,7 +10,9 @@ state with the same stamp. A trajectory's header stamp is the time its t = 0 ref
 """
 from __future__ import annotations
 
+import bisect
 import dataclasses
+import functools
 import math
 from typing import Mapping, Sequence
 
@@ -167,26 +169,14 @@ class Trajectory:
         return float(self.t[-1] - self.t[0])
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """x*(t), u*(t) at trajectory time t, held at the ends.
+        """x*(t), u*(t) at trajectory time t, held at the ends (arrays; see `Sampler` for the interpolation)."""
+        smp = self.sampler
+        return np.array(smp.state(t)), np.array(smp.input(t))
 
-        States: cubic Hermite on (value, rate) where rates are known, else linear; inputs: linear
-        (never outside the range of the neighbouring samples, so bounds hold).
-        """
-        tt = self.t
-        if t <= tt[0]:
-            return self.x[0].copy(), self.u[0].copy()
-        if t >= tt[-1]:
-            return self.x[-1].copy(), self.u[-1].copy()
-        k = int(np.searchsorted(tt, t, side="right")) - 1
-        h = tt[k + 1] - tt[k]
-        s = (t - tt[k]) / h
-        u = (1 - s) * self.u[k] + s * self.u[k + 1]
-        if self.xdot is None:
-            return (1 - s) * self.x[k] + s * self.x[k + 1], u
-        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        x = h00 * self.x[k] + h10 * h * self.xdot[k] + h01 * self.x[k + 1] + h11 * h * self.xdot[k + 1]
-        return x, u
+    @functools.cached_property
+    def sampler(self) -> "Sampler":
+        """The trajectory's `Sampler` (built once: the controller asks it every period)."""
+        return Sampler(self)
 
     def to_msg(self):
         from builtin_interfaces.msg import Duration
@@ -262,6 +252,66 @@ class Trajectory:
         return cls(data["t"], data["x"], data["u"], xdot, info, start)
 
 
+
+
+class Sampler:
+    """The reference sampling of a trajectory, on Python floats (one implementation: `Trajectory.sample`, the
+    controller's tracker and the metrics all use it; a 6-vector through numpy would cost ~1 us per operation).
+
+    state(t): cubic Hermite on (value, rate) where rates are known, else linear; input(t): linear (never outside
+    the range of the neighbouring samples, so bounds hold); both held at the ends. t is trajectory time.
+    """
+
+    def __init__(self, trajectory: "Trajectory"):
+        self.t = [float(v) for v in trajectory.t]
+        self.x = [tuple(float(v) for v in row) for row in trajectory.x]
+        self.u = [tuple(float(v) for v in row) for row in trajectory.u]
+        self.xd = None if trajectory.xdot is None else [tuple(float(v) for v in row) for row in trajectory.xdot]
+        self.start_time = float(trajectory.start_time)
+        self.t_end = self.t[-1]
+
+    def state(self, t: float) -> tuple:
+        """x*(t) (6 floats)."""
+        tt = self.t
+        if t <= tt[0]:
+            return self.x[0]
+        if t >= tt[-1]:
+            return self.x[-1]
+        k = bisect.bisect_right(tt, t) - 1
+        t0 = tt[k]
+        h = tt[k + 1] - t0
+        s = (t - t0) / h
+        xa, xb = self.x[k], self.x[k + 1]
+        if self.xd is None:
+            a = 1 - s
+            return (a * xa[0] + s * xb[0], a * xa[1] + s * xb[1], a * xa[2] + s * xb[2],
+                    a * xa[3] + s * xb[3], a * xa[4] + s * xb[4], a * xa[5] + s * xb[5])
+        # Hermite basis on s in [0, 1]; the rate terms scale with the interval h
+        s2, s3 = s**2, s**3
+        h00, h10 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s
+        h01, h11 = -2 * s3 + 3 * s2, s3 - s2
+        ha, hb = h10 * h, h11 * h
+        da, db = self.xd[k], self.xd[k + 1]
+        return (h00 * xa[0] + ha * da[0] + h01 * xb[0] + hb * db[0],
+                h00 * xa[1] + ha * da[1] + h01 * xb[1] + hb * db[1],
+                h00 * xa[2] + ha * da[2] + h01 * xb[2] + hb * db[2],
+                h00 * xa[3] + ha * da[3] + h01 * xb[3] + hb * db[3],
+                h00 * xa[4] + ha * da[4] + h01 * xb[4] + hb * db[4],
+                h00 * xa[5] + ha * da[5] + h01 * xb[5] + hb * db[5])
+
+    def input(self, t: float) -> tuple:
+        """u*(t) (4 floats)."""
+        tt = self.t
+        if t <= tt[0]:
+            return self.u[0]
+        if t >= tt[-1]:
+            return self.u[-1]
+        k = bisect.bisect_right(tt, t) - 1
+        t0 = tt[k]
+        s = (t - t0) / (tt[k + 1] - t0)
+        ua, ub = self.u[k], self.u[k + 1]
+        a = 1 - s
+        return (a * ua[0] + s * ub[0], a * ua[1] + s * ub[1], a * ua[2] + s * ub[2], a * ua[3] + s * ub[3])
 def _json_default(value):
     if isinstance(value, np.generic):
         return value.item()

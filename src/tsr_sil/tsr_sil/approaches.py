@@ -19,7 +19,7 @@ NS = 1_000_000_000
 class ChapterApproach:
     """The chapter's tracking law (tsr_controller.tracking.Tracker, the controller node's own decision)."""
 
-    def __init__(self, spec, trajectory, reference=None):
+    def __init__(self, spec, trajectory):
         from tsr_controller.controller_params import check, controller_from_values, defaults
         from tsr_controller.tracking import Tracker
 
@@ -27,7 +27,7 @@ class ChapterApproach:
         values.update(check({k: v for k, v in spec.controller_values().items() if k != "use_sim_time"}))
         self.tracker = Tracker(controller_from_values(values), values["control_period_s"], values["safe_deploy_accel"])
         if trajectory is not None:
-            self.tracker.set_trajectory(trajectory, reference)
+            self.tracker.set_trajectory(trajectory)
         self._decide = self.tracker.decide_fast
         self.mode = "waiting"
         self.x_ref = None

@@ -34,7 +34,7 @@ from tsr_plant import actuators as act_mod
 from tsr_plant import model
 from tsr_plant.sensors import Sensor
 
-from tsr_controller.tracking import FastReference, Tracker
+from tsr_controller.tracking import Tracker
 
 
 
@@ -132,19 +132,8 @@ def build_tracker(values: dict, trajectory) -> Tracker:
     v.update(check({k: val for k, val in values.items() if k != "use_sim_time"}))  # unknown names: ValueError
     tracker = Tracker(controller_from_values(v), v["control_period_s"], v["safe_deploy_accel"])
     if trajectory is not None:
-        tracker.set_trajectory(trajectory, _fast_reference(trajectory))
+        tracker.set_trajectory(trajectory)
     return tracker
-
-
-_REF_CACHE: list = []  # [(trajectory, FastReference)] of the last trajectory: runs share one plan
-
-
-def _fast_reference(trajectory) -> FastReference:
-    if _REF_CACHE and _REF_CACHE[0][0] is trajectory:
-        return _REF_CACHE[0][1]
-    ref = FastReference(trajectory)
-    _REF_CACHE[:] = [(trajectory, ref)]
-    return ref
 
 
 # --------------------------------------------------------------------------------------------- planning
@@ -294,8 +283,7 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
         versions.add(trajectory, 0, replanner.capture_ns)
     end = float(trajectory.t[-1]) if cfg.end_time_s is None else float(cfg.end_time_s)
     plant, sensor, actuators = build_plant(cfg.plant, end)
-    ctrl = approaches.make(cfg, trajectory, **({"reference": _fast_reference(trajectory)}
-                                              if cfg.approach == "chapter" else {}))
+    ctrl = approaches.make(cfg, trajectory)  # the chapter's: trajectory.sampler is built once per trajectory
     has_mode = hasattr(ctrl, "mode")
     period_ns = plant.config.period_ns
     ts, xs, ys, applied, commanded, refs = [], [], [], [], [], []
