@@ -37,6 +37,7 @@ def test_defaults_and_json_round_trip():
     ({"planner_params": {"tf_s": -5.0}}, "planner_params"),
     ({"plant_params": {"deploy_accel_min": 0.5}}, "plant_params"),  # a cross check of the plant (min > max)
     ({"plant_params": {"sensor_seed": 1}}, "plant_params"),  # a field of its own
+    ({"controller_params": {"control_period_s": 0.05}}, "controller_params"),  # one period: rate_hz
     ({"beads": 5}, "beads"),
     ({"sensors": {"sensor_typo": 1}}, "sensors"),
     ({"actuators": {"command_drop_probability": 2.0}}, "actuators"),
@@ -145,3 +146,35 @@ def test_a_run_that_fails_while_starting_leaves_no_ros_context_behind(monkeypatc
     with pytest.raises(RuntimeError, match="executor broken"):
         tsr_sil.run(RunSpec(plan_file=str(reference_plan)), RunnerOptions(quiet=True, graph_check_s=0.0))
     assert not rclpy.ok()
+
+
+def test_no_import_circles_in_the_runner_package():
+    """Every `from . import x` / `from .x import y` (also inside functions) of tsr_sil, as a graph: acyclic.
+    (campaign and campaign_report are being split by another change and are left out here.)"""
+    import ast
+    from pathlib import Path
+
+    pkg = Path(tsr_sil.__file__).parent
+    modules = {p.stem for p in pkg.glob("*.py")} - {"__init__", "campaign", "campaign_report"}
+    graph = {}
+    for mod in modules:
+        deps = set()
+        for node in ast.walk(ast.parse((pkg / f"{mod}.py").read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                deps |= {node.module.split(".")[0]} if node.module else {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("tsr_sil."):
+                deps.add(node.module.split(".")[1])
+        graph[mod] = deps & modules
+    state = {}
+
+    def visit(m, path):
+        state[m] = "open"
+        for d in graph[m]:
+            assert state.get(d) != "open", f"import circle: {' -> '.join(path + [m, d])}"
+            if d not in state:
+                visit(d, path + [m])
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [])

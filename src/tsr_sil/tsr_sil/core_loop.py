@@ -21,8 +21,6 @@ planner never sees the dispersions (it plans from the scenario's nominal initial
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
 import os
 import time
@@ -36,67 +34,18 @@ from tsr_plant.sensors import Sensor
 
 from tsr_controller.tracking import Tracker
 
+from . import approaches
+from .configs import LoopConfig, PlanSpec  # noqa: F401  (what the loop and the planner are told)
+from .spec import RunSpec
+from .summary import PlantReport, build as build_summary, reference_of
 
 
 # --------------------------------------------------------------------------------------------- configuration
-@dataclasses.dataclass(frozen=True)
-class PlanSpec:
-    """What the planner is told (the nominal configuration): planner-node parameter values."""
-
-    model: str = "coupled"
-    tf_s: float | None = None  # None: the planner's default (fixed 230 s)
-    min_tension_N: float | None = None
-    trajectory_dt_s: float = 1.0  # the planner node's resampling of the published trajectory
-    cost: str = "energy"
-    params: tuple = ()  # further planner-node values, sorted (name, value) pairs (RunSpec.plan_spec)
-
-    def node_values(self) -> dict:
-        values = {"model": self.model, "cost": self.cost}
-        values.update({k: (list(v) if isinstance(v, tuple) else v) for k, v in self.params})
-        if self.min_tension_N is not None:
-            values["min_tether_tension_N"] = float(self.min_tension_N)
-        if self.tf_s is not None:
-            values.update(free_tf=False, tf_s=float(self.tf_s))
-        values["trajectory_dt_s"] = float(self.trajectory_dt_s)
-        return values
-
-    def key(self) -> str:
-        """Digest of the spec and of the planner's and model's source code (a changed planner re-plans)."""
-        text = json.dumps(dataclasses.asdict(self), sort_keys=True) + _code_digest()
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def _code_digest() -> str:
-    import tsr_planner
-    import tsr_plant
-
-    h = hashlib.sha256()
-    for pkg in (tsr_planner, tsr_plant):
-        for path in sorted(Path(pkg.__file__).parent.glob("*.py")):
-            h.update(path.name.encode())
-            h.update(path.read_bytes())
-    return h.hexdigest()
-
 
 def default_plan_cache() -> Path:
     """TSR_PLAN_CACHE, else ~/.cache/tsr-sil/plans (plans keyed by PlanSpec.key)."""
     env = os.environ.get("TSR_PLAN_CACHE")
     return Path(env) if env else Path.home() / ".cache" / "tsr-sil" / "plans"
-
-
-@dataclasses.dataclass(frozen=True)
-class LoopConfig:
-    """One closed-loop run: plant-node and controller-node parameter overrides (names as the nodes declare
-    them, plus the sensor / actuator / initial-rate names of tsr_plant.actuators and the sensor contract)."""
-
-    plant: dict = dataclasses.field(default_factory=dict)
-    controller: dict = dataclasses.field(default_factory=dict)
-    end_time_s: float | None = None  # None: the trajectory's t_f (as tsr-sil)
-    approach: str = "chapter"  # the per-state controller (tsr_sil.approaches)
-    spec: object = None  # the RunSpec this configuration was made from (RunSpec.loop_config), if any
-
-    def controller_values(self) -> dict:
-        return dict(self.controller)
 
 
 def plant_defaults() -> dict:
@@ -273,8 +222,6 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
     `replanner` (its base plan should be `trajectory`) the versions it makes apply from their targets."""
     from tsr_controller.tracking import TrajectoryVersions
 
-    from . import approaches
-
     w0, c0 = time.perf_counter(), time.process_time()
     versions = None
     flown = {int(round(trajectory.start_time * 1e9)): trajectory}
@@ -334,8 +281,6 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
             status, reason = "diverged", str(exc)
             break
         applied.append(a)
-    from .summary import PlantReport
-
     stats = plant_statistics(plant)
     stats["dropped_commands"] = actuators.dropped
     return LoopResult(status, reason, np.array(ts), np.array(xs), np.array(ys) if record_y else np.empty((0, 6)),
@@ -366,14 +311,11 @@ def summarize(res: LoopResult, trajectory, d: float | None = None, spec=None):
     """The run's RunSummary (tsr_sil.summary.build, the one builder tsr_sil.run uses too) on the true states and
     the applied inputs. `spec`: the RunSpec flown (default: the one the LoopConfig came from, else the default
     spec); `d` overrides the C-B distance of the metrics."""
-    from . import summary
-    from .spec import RunSpec
-
     if spec is None:
         spec = getattr(res.config, "spec", None) or RunSpec()
-    reference = summary.reference_of(res.versions, trajectory) if res.versions else trajectory
+    reference = reference_of(res.versions, trajectory) if res.versions else trajectory
     tf = float(trajectory.t[-1] + trajectory.start_time)
-    return summary.build(spec, runner="core", t=res.t, x=res.x, applied=res.applied, reference=reference,
+    return build_summary(spec, runner="core", t=res.t, x=res.x, applied=res.applied, reference=reference,
                          status=res.status, reason=res.reason, plant=res.plant_report,
                          plan_info=dict(getattr(trajectory, "info", {}) or {}), tf_s=tf, wall_s=res.wall_s, d=d,
                          modes=dict(res.modes), dropped_commands=int(res.plant_stats.get("dropped_commands", 0)),

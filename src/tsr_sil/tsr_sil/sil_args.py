@@ -48,8 +48,9 @@ class _Formatter(argparse.HelpFormatter):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import sil
-    p = OneLineParser(prog="tsr-sil", description=sil.__doc__.splitlines()[0], formatter_class=_Formatter)
+    p = OneLineParser(prog="tsr-sil", formatter_class=_Formatter,
+                      description="plan through the planner node, then run plant and controller in lockstep to t_f "
+                                  "(docs/design.md)")
     g = p.add_argument_group("scenario")
     g.add_argument("--scenario", default="chapter", choices=["chapter"], help="scenario (section 5.3)")
     g.add_argument("--deviation", action="store_true", help="chapter's initial deviations: +0.1 m, +5 deg")

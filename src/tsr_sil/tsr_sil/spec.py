@@ -16,6 +16,7 @@ from typing import Any, Mapping
 from tsr_plant import scenario as _scenario
 
 from .approaches import APPROACHES
+from .configs import LoopConfig, PlanSpec
 
 CONTROLLER_KINDS = ("coordinated", "traditional", "open-loop", "attitude-only")
 SCHEDULES = ("scheduled", "constant")
@@ -229,6 +230,9 @@ class RunSpec:
         if managed:
             raise SpecError("plant_params", f"{managed} are set by the spec's own fields (plant_model, rate_hz, "
                             "deviation, beads, seeds, end_time_s)")
+        for field in ("params", "controller_params", "planner_params"):  # one control period: rate_hz
+            if "control_period_s" in getattr(self, field):
+                raise SpecError(field, "control_period_s is set by rate_hz (one period for plant and controller)")
         self._build_checked()
 
     def _build_checked(self) -> None:
@@ -321,7 +325,6 @@ class RunSpec:
     # ------------------------------------------------------------------------------------------ core loop
     def plan_spec(self):
         """What the core loop's planner is told (core_loop.PlanSpec)."""
-        from .core_loop import PlanSpec
         extra = {k: v for k, v in self.planner_values().items()
                  if k not in ("model", "cost", "min_tether_tension_N", "free_tf", "tf_s")
                  and not k.startswith("replan_")}
@@ -330,7 +333,6 @@ class RunSpec:
 
     def loop_config(self):
         """The core loop's configuration (core_loop.LoopConfig)."""
-        from .core_loop import LoopConfig
         ctrl = {k: v for k, v in self.controller_values().items() if not k.startswith("replan_")}
         return LoopConfig(plant=self.plant_values(), controller=ctrl, end_time_s=self.end_time_s,
                           approach=self.approach, spec=self)
