@@ -431,3 +431,46 @@ def test_advertised_schemas_are_the_reference_bags():
             ch = client.channels[topic]
             assert (ch["schemaName"], ch["schemaEncoding"], ch["schema"]) == (schema.name, schema.encoding,
                                                                               schema.data.decode()), topic
+
+
+def test_tsr_sil_foxglove_serves_its_own_run_live(reference_plan):
+    """`tsr-sil --foxglove 0` hosts the live view in the runner: a protocol client that connects when the runner
+    prints the address gets the latched plan and states stamped in simulated time; the run succeeds."""
+    import re
+    import select
+
+    sil = subprocess.Popen([sys.executable, "-m", "tsr_sil.sil", "--plan", str(reference_plan), "--foxglove", "0",
+                            "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        buf, deadline, port = b"", time.monotonic() + 120, None
+        while port is None and time.monotonic() < deadline and sil.poll() is None:
+            if select.select([sil.stderr], [], [], 0.1)[0]:
+                buf += sil.stderr.read1(4096)
+                m = re.search(rb"Foxglove live view on ws://127\.0\.0\.1:(\d+)", buf)
+                port = int(m.group(1)) if m else None
+        assert port is not None, buf.decode(errors="replace")
+        with Client(f"ws://127.0.0.1:{port}") as client:
+            client.until(lambda: {T.STATE, T.TRAJECTORY} <= set(client.channels))
+            client.subscribe(T.TRAJECTORY, 1)
+            client.subscribe(T.STATE, 2)
+            client.until(lambda: client.message_data(1) and client.message_data(2))
+        out, err = sil.communicate(timeout=600)
+    finally:
+        if sil.poll() is None:
+            sil.kill()
+            sil.communicate()
+    assert sil.returncode == 0, err[-2000:]
+    assert json.loads(out)["completed"] is True
+    plan = decode(client.channels[T.TRAJECTORY], client.message_data(1)[0][1])
+    assert list(plan.joint_names) == list(views.STATE_JOINTS)
+    for log_time, payload in client.message_data(2):
+        msg = decode(client.channels[T.STATE], payload)
+        assert log_time == msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+@pytest.mark.parametrize("port", ["70000", "-1", "x"])
+def test_tsr_sil_foxglove_bad_port_is_one_line_exit_2(port):
+    res = subprocess.run([sys.executable, "-m", "tsr_sil.sil", "--foxglove", port], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "--foxglove" in res.stderr and "Traceback" not in res.stderr

@@ -202,6 +202,16 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
         nodes.append(runner)
         executor.add_node(runner)
         check_graph_is_free(loop, runner, options.graph_check_s)
+        bridge = None
+        if options.foxglove_port is not None:  # the live view: a Foxglove WebSocket server in this process
+            from tsr_msgs_py.foxglove_bridge import start_bridge
+            try:
+                bridge = start_bridge(options.foxglove_port)
+            except ValueError as exc:  # LiveError (port in use, bad host) or ParameterRefused
+                raise UsageError(f"--foxglove {options.foxglove_port}: {exc}") from None
+            nodes.append(bridge)
+            executor.add_node(bridge)
+            _progress(f"Foxglove live view on {bridge.url}", quiet)
         mon = Monitor(runner, 1.0 / spec.rate_hz, truth=any(k.startswith("sensor_") for k in spec.plant_values()))
         if bag is not None:
             from tsr_msgs_py.recorder_node import BagRecorder
@@ -273,10 +283,11 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
             loop.until(lambda: controller.trajectory is not None, 30, "the controller's trajectory")
         loop.until(lambda: runner.count_publishers(topics.STATE) >= 1
                    and runner.count_publishers(topics.COMMAND) >= 1, 30, "plant and controller")
-        recorded = recorder.recorded_topics if recorder is not None else []
-        state_subs = 2 + (topics.STATE in recorded)  # controller, monitor, recorder
-        command_subs = 1 + (topics.COMMAND in recorded)  # plant, recorder
-        truth_subs = (mon.truth is not None) + (topics.TRUTH_STATE in recorded)  # the plant publishes it on demand
+        recorded = list(recorder.recorded_topics) if recorder is not None else []
+        recorded += list(bridge.topics) if bridge is not None else []  # the live view subscribes like a recorder
+        state_subs = 2 + recorded.count(topics.STATE)  # controller, monitor, recorder, live view
+        command_subs = 1 + recorded.count(topics.COMMAND)  # plant, recorder, live view
+        truth_subs = (mon.truth is not None) + recorded.count(topics.TRUTH_STATE)  # published on demand
         loop.until(lambda: runner.count_subscribers(topics.STATE) >= state_subs
                    and runner.count_subscribers(topics.COMMAND) >= command_subs
                    and runner.count_subscribers(topics.TRUTH_STATE) >= truth_subs, 30, "subscribers")

@@ -30,7 +30,7 @@ FIELD_OPTIONS = {
     "replanning.min_horizon_s": "--replan-min-horizon", "replanning.wait_s": "--replan-wait", "plan_file": "--plan",
     "scenario": "--scenario", "timeout_s": "--timeout", "graph_check_s": "--graph-check",
     "visualization_period_s": "--vis-period", "capture_tolerance_m": "--capture-tolerance",
-    "hold_command_after_s": "--hold-command-after",
+    "hold_command_after_s": "--hold-command-after", "foxglove_port": "--foxglove",
 }
 
 
@@ -121,6 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--bag", type=Path, default=None, help="record the run to this MCAP file")
     g.add_argument("--bag-topics", nargs="+", default=None, metavar="TOPIC",
                    help="topics to record (default: all TSR topics; 'all': every topic on the graph)")
+    g.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                   help="serve the run live over the Foxglove WebSocket protocol on 127.0.0.1:PORT (default port "
+                        "8765; 0: any free port); layout: docs/foxglove/tsr_layout.json")
     g.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     g.add_argument("--quiet", action="store_true", help="no progress lines on stderr, child nodes' stderr discarded")
     return p
@@ -209,7 +212,7 @@ def options_from_args(args) -> RunnerOptions:
         return RunnerOptions(processes=bool(args.processes), bag=None if args.bag is None else str(args.bag),
                              bag_topics=args.bag_topics, quiet=bool(args.quiet), timeout_s=args.timeout,
                              graph_check_s=args.graph_check, visualization_period_s=args.vis_period,
-                             hold_command_after_s=args.hold_command_after)
+                             hold_command_after_s=args.hold_command_after, foxglove_port=args.foxglove)
     except SpecError as exc:
         raise _usage(exc) from None
 

@@ -415,6 +415,7 @@ class RunnerOptions:
     # fault injection (ROS runner only): a command missing this long [s] of wall time is replaced by the held one
     # (the result then depends on the load); None: the plant waits, a stall fails the run
     hold_command_after_s: float | None = None
+    foxglove_port: int | None = None  # serve the run live to Foxglove on this port (0: any free port); None: off
 
     def __post_init__(self):
         for field, (lo, hi) in (("timeout_s", TIMEOUT_RANGE_S), ("graph_check_s", GRAPH_CHECK_RANGE_S),
@@ -426,5 +427,8 @@ class RunnerOptions:
         if h is not None and (isinstance(h, bool) or not isinstance(h, (int, float))
                               or not (math.isfinite(h) and 1e-3 <= h <= 3600.0)):
             raise SpecError("hold_command_after_s", f"{h!r} is outside [0.001, 3600] s")
+        p = self.foxglove_port
+        if p is not None and (isinstance(p, bool) or not isinstance(p, int) or not 0 <= p <= 65535):
+            raise SpecError("foxglove_port", f"{p!r}: expected an integer 0..65535 (0: any free port)")
         if self.bag_topics is not None:
             object.__setattr__(self, "bag_topics", tuple(self.bag_topics))
