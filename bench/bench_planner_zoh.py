@@ -129,15 +129,20 @@ def bench_cold_and_warm(cost, runs):
 
 
 def bench_lgr(runs):
-    planner = ocp.Planner(ocp.PlannerConfig())
-    planner.plan()
-    walls, cpus = [], []
-    for _ in range(runs):
-        w, c, res = _timed(planner.plan)
-        walls.append(w)
-        cpus.append(c)
-    _emit({"bench": "planner_zoh", "cost": "energy", "case": "lgr_cold", "wall_s": _stats(walls),
-           "cpu_s": _stats(cpus), **_accuracy(res, True)})
+    """The LGR planner cold: the chapter problem (its mesh remembered or shipped) and tf = 250 s with nothing
+    remembered (MESH_MEMORY cleared before each run: the full refinement path)."""
+    for problem, cfg in (("chapter", ocp.PlannerConfig()), ("tf_250_unstored", ocp.PlannerConfig(tf_s=250.0))):
+        planner = ocp.Planner(cfg)
+        planner.plan()
+        walls, cpus = [], []
+        for _ in range(runs):
+            if problem != "chapter":
+                ocp.MESH_MEMORY.clear()
+            w, c, res = _timed(planner.plan)
+            walls.append(w)
+            cpus.append(c)
+        _emit({"bench": "planner_zoh", "cost": "energy", "case": "lgr_cold", "problem": problem,
+               "wall_s": _stats(walls), "cpu_s": _stats(cpus), **_accuracy(res, problem == "chapter")})
 
 
 def main(argv=None) -> int:

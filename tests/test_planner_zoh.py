@@ -110,7 +110,7 @@ def test_zoh_fuel_on_the_double_integrator_is_the_analytic_bang_coast_bang():
     ({"zoh_substeps": 2.5}, "integer"),
     ({"control_period_s": 0.0}, "control_period_s"),
     ({"control_period_s": float("nan")}, "finite"),
-    ({"zoh_solver": "snopt"}, "zoh_solver"),
+    ({"zoh_fine_periods": -1}, "zoh_fine_periods"),
     ({"zoh_tolerance": -1.0}, "zoh_tolerance"),
     ({"zoh_compile": "yes"}, "true or false"),
 ])

@@ -82,12 +82,11 @@ PARAMETERS = [
     _other("transcription", _D.transcription, "lgr: LGR collocation with hp refinement (accuracy reference) | zoh: "
            "controls held over each control period as the controller applies them (docs/planner.md)"),
     _int("zoh_substeps", _D.zoh_substeps, 1, 64, "zoh: RK4 steps of the plan's model per control period"),
-    _other("zoh_solver", _D.zoh_solver, "zoh: NLP solver, ipopt | fatrop"),
     _float("trajectory_dt_s", 1.0, 0.0, 60.0, "resampling step of the published trajectory [s] (0: nodes)"),
 ]
 _CONFIG_KEYS = ("model", "cost", "deploy_accel_min", "deploy_accel_max", "thrust_max", "free_tf", "tf_s", "time_weight",
                 "deploy_reg_weight", "mesh_intervals", "mesh_degree", "degree_max", "mesh_tolerance",
-                "max_refinements", "max_wall_time_s", "transcription", "zoh_substeps", "zoh_solver")
+                "max_refinements", "max_wall_time_s", "transcription", "zoh_substeps")
 
 # periodic replanning (receding horizon, tsr_planner.receding): declared with the rest, not part of PlannerConfig
 RECEDING_PARAMETERS = [

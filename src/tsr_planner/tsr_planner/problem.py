@@ -50,7 +50,6 @@ DEFAULT_TF_S = 230.0
 REFERENCE_SETTINGS = {"reuse_mesh": False, "refine_bound_push": 1e-5}
 COST_KINDS = ("energy", "fuel")
 TRANSCRIPTIONS = ("lgr", "zoh")
-ZOH_SOLVERS = ("ipopt", "fatrop")
 # The controller's control period: it holds each command this long (tsr_controller.controller_node's
 # control_period_s default, tsr_plant's PlantConfig.control_period_s). The planner's one copy: the ZOH
 # transcription's grid and accuracy.resimulate's hold.
@@ -98,7 +97,6 @@ class PlannerConfig:
     zoh_fine_substeps: int = 8  # ... this many RK4 steps (the integration error of 2 steps is there, 6e-4 -> 1e-7)
     zoh_tolerance: float = 1e-3  # zoh: largest accepted relative state error of one period's integration (step
     # doubling); 2 substeps: 5.9e-4, in the first period (l = 1 m), flown C miss 2e-5 m (docs/planner.md)
-    zoh_solver: str = "ipopt"  # zoh: "ipopt" (MUMPS) or "fatrop" (stage-structured interior point)
     zoh_compile: bool = True  # zoh: compile the stage derivatives to C (codegen.py); false: casadi's interpreter
     # objective: "energy" = int 1/2 (F_Bx^2 + F_Bz^2 + F_M^2) dt (the chapter's eq. 5.31, default);
     # "fuel" = int (|F_Bx| + |F_Bz| + |F_M|) dt, |F| smoothed as sqrt(F^2 + delta^2) - delta, delta = fuel_smoothing_N
@@ -160,8 +158,6 @@ class PlannerConfig:
             raise PlannerConfigError(f"cost={self.cost!r}: choose one of {COST_KINDS}")
         if self.transcription not in TRANSCRIPTIONS:
             raise PlannerConfigError(f"transcription={self.transcription!r}: choose one of {TRANSCRIPTIONS}")
-        if self.zoh_solver not in ZOH_SOLVERS:
-            raise PlannerConfigError(f"zoh_solver={self.zoh_solver!r}: choose one of {ZOH_SOLVERS}")
         if not isinstance(self.params, tsr_model.Params):
             raise PlannerConfigError("params must be a tsr_plant.model.Params")
         object.__setattr__(self, "x0", _state("x0 (initial state)", self.x0))

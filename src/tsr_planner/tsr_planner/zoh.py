@@ -6,7 +6,7 @@ per period, held; the state is carried across the period by `substeps` RK4 steps
 (tsr_plant.model.rk4_step), i.e. direct multiple shooting on the controller's grid. A period shorter than the
 rest closes tf when tf is not a multiple of the period.
 
-Decision vector (scaled, stage-major, the order fatrop's structure detection needs):
+Decision vector (scaled, stage-major; the order fatrop's structure detection needs, see docs/planner.md):
     z = [x~_0, v~_0, x~_1, v~_1, ..., x~_{N-1}, v~_{N-1}, x~_N]
 with x = STATE_SCALE x~ and the stage controls v~:
     energy: v = u = [l_ddot0, F_Bx, F_Bz, F_M]                         (4 values, bounds = the applied bounds)
@@ -213,13 +213,6 @@ class ZohTranscription:
                     opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": push,
                                  "ipopt.warm_start_slack_bound_push": push, "ipopt.warm_start_mult_bound_push": push,
                                  "ipopt.mu_init": 1e-5})
-            elif kind == "fatrop":
-                opts = {"print_time": False, "structure_detection": "auto", "error_on_fail": False,
-                        "fatrop.print_level": 0, "fatrop.tol": tol, "fatrop.max_iter": max_iter,
-                        "fatrop.mu_init": 1e-1}
-                if warm:
-                    opts.update({"fatrop.warm_start_init_point": True, "fatrop.mu_init": 1e-5,
-                                 "fatrop.bound_push": push, "fatrop.warm_start_mult_bound_push": push})
             else:
                 raise ValueError(f"unknown solver {kind!r}")
             opts.update({"no_nlp_grad": True, "grad_f": self.fn_grad_f, "jac_g": self.fn_jac_g,

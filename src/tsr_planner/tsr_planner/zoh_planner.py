@@ -24,7 +24,7 @@ from .solution import _trajectory
 from .transcription import STATE_SCALE
 from .zoh import ZohTranscription, _rk4, applied_controls, period_grid, split_controls
 
-SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "0")
+SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 class ZohSolution:
@@ -189,25 +189,23 @@ def _solve(cfg: PlannerConfig, request, dts, cost: str, X, V, lam_g, warm_start:
     warm = warm_start and lam_g is not None and cfg.warm_start_duals
     if warm:
         args["lam_g0"], args["lam_x0"] = lam_g, np.zeros(tr.n_vars)
-    solver = tr.solver(cfg.zoh_solver, warm=warm, push=cfg.refine_bound_push)
+    solver = tr.solver("ipopt", warm=warm, push=cfg.refine_bound_push)
     t_solve = time.perf_counter()
     res = solver(**args)
     t_solve = time.perf_counter() - t_solve
     stats = solver.stats()
     status = str(stats.get("return_status", stats.get("success", "unknown")))
-    if cfg.zoh_solver == "fatrop":
-        status = "Solve_Succeeded" if stats.get("success", False) else status
     z = np.asarray(res["x"]).reshape(-1)
     Xs, Vs = tr.unpack(z)
     energy, reg, fuel = (float(v) for v in tr.cost_terms(z, p))
     error = float(np.max(np.asarray(tr.integration_error(z, p)) / _error_scale(Xs)))
     physical = energy if cost == "energy" else fuel
     entry = {"iteration": 0, "intervals": int(dts.size), "nodes": int(dts.size) + 1, "cost": physical,
-             "transcription": "zoh", "cost_kind": cost, "solver": cfg.zoh_solver, "periods": int(dts.size),
+             "transcription": "zoh", "cost_kind": cost, "solver": "ipopt", "periods": int(dts.size),
              "substeps": cfg.zoh_substeps, "ipopt_status": status, "ipopt_iterations": int(stats.get("iter_count", 0)),
              "energy_N2s": energy, "fuel_Ns": fuel, "warm_start": warm, "build_time_s": tr.build_time_s,
              "solve_time_s": t_solve, "max_error": error}
-    return {"status": status, "solver": cfg.zoh_solver, "iterations": entry["ipopt_iterations"], "entry": entry,
+    return {"status": status, "solver": "ipopt", "iterations": entry["ipopt_iterations"], "entry": entry,
             "z": z, "X": Xs, "V": Vs, "U": applied_controls(Vs, cost), "lam_g": np.asarray(res["lam_g"]).reshape(-1),
             "lam_x": np.asarray(res["lam_x"]).reshape(-1), "energy": energy, "reg": reg, "fuel": fuel,
             "objective": float(res["f"]) * cfg.cost_scale}
