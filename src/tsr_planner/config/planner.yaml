@@ -23,6 +23,8 @@ planner:
     max_refinements: 10          # cost: fuel needs ~20 (and max_wall_time_s ~120)
     max_wall_time_s: 20.0        # s per solve; cost: fuel needs more (~120 s, docs/planner.md)
     min_tether_tension_N: -1.0   # N, tension at C >= this at every collocation point; -1: off (README "Tether tension")
+    transcription: lgr           # lgr (LGR collocation, hp refinement) | zoh (controls held per 0.1 s period; docs/planner.md)
+    zoh_substeps: 2              # zoh: RK4 steps per control period
     trajectory_dt_s: 1.0         # published trajectory resampled every 1 s (plus mesh boundaries)
     # periodic replanning (receding horizon, docs/replanning.md)
     replan_period_s: 0.0         # s of simulated time between replans; 0: off

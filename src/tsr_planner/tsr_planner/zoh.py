@@ -13,7 +13,7 @@ with x = STATE_SCALE x~ and the stage controls v~:
     fuel:   v = [l_ddot0, F+_Bx, F+_Bz, F+_M, F-_Bx, F-_Bz, F-_M], F = F+ - F-, 0 <= F+- <= thrust_max, so
             |F| <= thrust_max holds for the applied F and sum (F+ + F-) dt is the exact L1 fuel at the optimum
             (one of F+, F- is zero there whenever the fuel weight is positive): an LP-like stage cost, no smoothing.
-Constraints, one block of 6 per stage k (in stage order): g_k = x~_{k+1} - Phi(x~_k, u_k, dt_k) = 0 (fatrop's form).
+Constraints, one block of 6 per stage k, in stage order: g_k = x~_{k+1} - Phi(x~_k, u_k, dt_k) = 0.
 Objective / cost_scale: sum_k dt_k [1/2 |F_k|^2 (energy) or sum |F_k| (fuel) + eps (l_ddot0_k - ref)^2], exact for a
 held control. Parameters: [model p (6), eps, ref, 1/cost_scale, dt_0 .. dt_{N-1}]: one NLP per (N, model,
 substeps, cost), every tf with the same number of periods reuses it. Bounds on the state (phi, l) hold at the
@@ -40,10 +40,12 @@ N_PAR_FIXED = 9  # model p (6), eps, ref, 1/cost_scale; then the N period length
 
 
 def period_grid(tf: float, period: float = CONTROL_PERIOD_S) -> np.ndarray:
-    """Period lengths dt_k covering [0, tf] from t = 0 in steps of `period` (the last one may be shorter)."""
-    n = max(1, int(math.ceil(tf / period - 1e-9)))
-    t_k = np.arange(n) * period
-    return np.minimum(period, tf - t_k)
+    """Period lengths dt_k covering [0, tf] from t = 0 in steps of `period`: the last one may be shorter, or longer
+    by less than 1e-6 periods (no near-empty last stage)."""
+    n = max(1, int(math.ceil(tf / period - 1e-6)))
+    dts = np.full(n, float(period))
+    dts[-1] = tf - (n - 1) * period
+    return dts
 
 
 def n_controls(cost: str) -> int:
