@@ -76,3 +76,5 @@ def test_shipped_meshes_match_the_default_problems(model):
     assert mesh_library.lookup(cfg.replace(tf_s=240.0).problem_key(240.0)) is None  # another problem: no entry
     # settings of fuel plans do not change an energy plan's problem
     assert cfg.replace(switch_resolution_s=1.0, fuel_smoothing_N=1e-3).problem_key(230.0) == cfg.problem_key(230.0)
+    # nor do the ZOH transcription's settings
+    assert cfg.replace(zoh_substeps=4, zoh_compile=False).problem_key(230.0) == cfg.problem_key(230.0)

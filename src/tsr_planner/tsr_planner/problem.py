@@ -259,6 +259,9 @@ class PlannerConfig:
         skip = {"x0", "reuse_mesh", "refine_bound_push", "max_wall_time_s"}  # (params: a frozen dataclass)
         if self.cost == "energy":  # settings of fuel plans only
             skip |= {"fuel_smoothing_N", "switch_resolution_s"}
+        if self.transcription == "lgr":  # settings of ZOH plans only (the meshes are LGR's)
+            skip |= {"transcription", "control_period_s", "zoh_substeps", "zoh_fine_periods", "zoh_fine_substeps",
+                     "zoh_tolerance", "zoh_compile"}
         return tuple((f.name, getattr(self, f.name)) for f in dataclasses.fields(self) if f.name not in skip) + (
             ("tf", round(float(tf), 9)),)
 
