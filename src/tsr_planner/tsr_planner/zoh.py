@@ -6,14 +6,14 @@ per period, held; the state is carried across the period by `substeps` RK4 steps
 (tsr_plant.model.rk4_step), i.e. direct multiple shooting on the controller's grid. A period shorter than the
 rest closes tf when tf is not a multiple of the period.
 
-Decision vector (scaled, stage-major, the order fatrop's structure detection needs):
+Decision vector (scaled, stage-major; the order fatrop's structure detection needs, see docs/planner.md):
     z = [x~_0, v~_0, x~_1, v~_1, ..., x~_{N-1}, v~_{N-1}, x~_N]
 with x = STATE_SCALE x~ and the stage controls v~:
     energy: v = u = [l_ddot0, F_Bx, F_Bz, F_M]                         (4 values, bounds = the applied bounds)
     fuel:   v = [l_ddot0, F+_Bx, F+_Bz, F+_M, F-_Bx, F-_Bz, F-_M], F = F+ - F-, 0 <= F+- <= thrust_max, so
             |F| <= thrust_max holds for the applied F and sum (F+ + F-) dt is the exact L1 fuel at the optimum
             (one of F+, F- is zero there whenever the fuel weight is positive): an LP-like stage cost, no smoothing.
-Constraints, one block of 6 per stage k (in stage order): g_k = x~_{k+1} - Phi(x~_k, u_k, dt_k) = 0 (fatrop's form).
+Constraints, one block of 6 per stage k, in stage order: g_k = x~_{k+1} - Phi(x~_k, u_k, dt_k) = 0.
 Objective / cost_scale: sum_k dt_k [1/2 |F_k|^2 (energy) or sum |F_k| (fuel) + eps (l_ddot0_k - ref)^2], exact for a
 held control. Parameters: [model p (6), eps, ref, 1/cost_scale, dt_0 .. dt_{N-1}]: one NLP per (N, model,
 substeps, cost), every tf with the same number of periods reuses it. Bounds on the state (phi, l) hold at the
@@ -40,10 +40,12 @@ N_PAR_FIXED = 9  # model p (6), eps, ref, 1/cost_scale; then the N period length
 
 
 def period_grid(tf: float, period: float = CONTROL_PERIOD_S) -> np.ndarray:
-    """Period lengths dt_k covering [0, tf] from t = 0 in steps of `period` (the last one may be shorter)."""
-    n = max(1, int(math.ceil(tf / period - 1e-9)))
-    t_k = np.arange(n) * period
-    return np.minimum(period, tf - t_k)
+    """Period lengths dt_k covering [0, tf] from t = 0 in steps of `period`: the last one may be shorter, or longer
+    by less than 1e-6 periods (no near-empty last stage)."""
+    n = max(1, int(math.ceil(tf / period - 1e-6)))
+    dts = np.full(n, float(period))
+    dts[-1] = tf - (n - 1) * period
+    return dts
 
 
 def n_controls(cost: str) -> int:
@@ -213,13 +215,6 @@ class ZohTranscription:
                     opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": push,
                                  "ipopt.warm_start_slack_bound_push": push, "ipopt.warm_start_mult_bound_push": push,
                                  "ipopt.mu_init": 1e-5})
-            elif kind == "fatrop":
-                opts = {"print_time": False, "structure_detection": "auto", "error_on_fail": False,
-                        "fatrop.print_level": 0, "fatrop.tol": tol, "fatrop.max_iter": max_iter,
-                        "fatrop.mu_init": 1e-1}
-                if warm:
-                    opts.update({"fatrop.warm_start_init_point": True, "fatrop.mu_init": 1e-5,
-                                 "fatrop.bound_push": push, "fatrop.warm_start_mult_bound_push": push})
             else:
                 raise ValueError(f"unknown solver {kind!r}")
             opts.update({"no_nlp_grad": True, "grad_f": self.fn_grad_f, "jac_g": self.fn_jac_g,
