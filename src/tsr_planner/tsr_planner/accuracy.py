@@ -21,7 +21,6 @@ from tsr_plant import model as tsr_model
 from tsr_plant.scenario import CONTROL_PERIOD_S
 
 from . import models as planner_models
-from .problem import CONTROL_PERIOD_S
 
 C_MISS_TARGET_M = 1e-3
 PHI_EXCESS_TARGET_DEG = 0.01

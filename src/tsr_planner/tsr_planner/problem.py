@@ -50,10 +50,9 @@ DEFAULT_TF_S = 230.0
 REFERENCE_SETTINGS = {"reuse_mesh": False, "refine_bound_push": 1e-5}
 COST_KINDS = ("energy", "fuel")
 TRANSCRIPTIONS = ("lgr", "zoh")
-# The controller's control period: it holds each command this long (tsr_controller.controller_node's
-# control_period_s default, tsr_plant's PlantConfig.control_period_s). The planner's one copy: the ZOH
-# transcription's grid and accuracy.resimulate's hold.
-CONTROL_PERIOD_S = 0.1
+# The controller's control period (it holds each command this long): the one constant, tsr_plant.scenario's;
+# the ZOH transcription's grid and accuracy.resimulate's hold.
+CONTROL_PERIOD_S = scenario.CONTROL_PERIOD_S
 
 
 # -------------------------------------------------------------------------------------------- config
