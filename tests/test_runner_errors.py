@@ -20,12 +20,33 @@ def test_a_bag_under_proc_is_one_line_and_exit_2(bag, saved_plan):  # noqa: F811
     assert "Traceback" not in res.stderr
 
 
-def test_a_quiet_childs_one_line_refusal_is_kept(env, saved_plan):  # noqa: F811
+def test_a_bad_node_parameter_is_refused_before_any_child_starts(env, saved_plan):  # noqa: F811
     res = subprocess.run([TSR_SIL, "--plan", str(saved_plan), "--processes", "--quiet", "--plant-param",
                           "substeps=0"], env=env, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 1, res.stderr
-    assert "plant_node" in res.stderr and "exit status 2" in res.stderr
-    assert "refused parameters: substeps=0" in res.stderr, res.stderr  # was: only "exit status 2"
+    assert res.returncode == 2, res.stderr  # the run spec checks the plant's own table: no child is started
+    assert res.stderr.count("\n") == 1 and "substeps=0" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_quiet_childs_one_line_refusal_is_kept(tmp_path):
+    """A child that refuses (whatever the reason) ends the run with its own last stderr line, also when quiet."""
+    import time
+
+    from tsr_sil.sil_children import ChildDied, Children
+
+    children = Children()
+    try:
+        children.start("plant_node", [sys.executable, "-c", "import sys; print('noise', file=sys.stderr); "
+                                      "print('plant_node: refused parameters: substeps=0', file=sys.stderr); "
+                                      "sys.exit(2)"], quiet=True)
+        deadline = time.monotonic() + 60
+        with pytest.raises(ChildDied) as died:
+            while time.monotonic() < deadline:
+                children.check()
+                time.sleep(0.02)
+        assert "plant_node" in str(died.value) and "exit status 2" in str(died.value)
+        assert "refused parameters: substeps=0" in str(died.value)  # was: only "exit status 2"
+    finally:
+        children.stop()
 
 
 def test_a_stop_signal_inside_an_extensions_import_ends_the_child_quietly(tmp_path):
@@ -48,13 +69,9 @@ def test_a_stop_signal_inside_an_extensions_import_ends_the_child_quietly(tmp_pa
 def test_the_hold_fault_is_a_named_option_off_by_default():
     from tsr_sil import sil
 
-    args = sil.build_parser().parse_args([])
-    sil.validate(args)
-    values = sil.plant_values(args, 100.0)
+    values = sil.plant_values(*sil.validate(sil.build_parser().parse_args([])), 100.0)
     assert values["lockstep_timeout_s"] == sil.STALL_TIMEOUT_S and "lockstep_timeout_action" not in values
-    args = sil.build_parser().parse_args(["--hold-command-after", "0.5"])
-    sil.validate(args)
-    values = sil.plant_values(args, 100.0)
+    values = sil.plant_values(*sil.validate(sil.build_parser().parse_args(["--hold-command-after", "0.5"])), 100.0)
     assert values["lockstep_timeout_action"] == "hold" and values["lockstep_timeout_s"] == 0.5
     for bad in (["--hold-command-after", "0"], ["--capture-tolerance", "-1"], ["--capture-tolerance", "nan"]):
         with pytest.raises(sil.UsageError):
