@@ -44,12 +44,13 @@ def _progress(msg: str, quiet: bool) -> None:
 
 def plant_values(spec: RunSpec, options: RunnerOptions, tf: float) -> dict:
     """The plant node's parameters: the spec's physics and the runner's settings (end, start, lockstep)."""
-    values = {**spec.plant_values(), "end_time_s": tf, "autostart": False, "lockstep_timeout_s": STALL_TIMEOUT_S,
+    values = {"end_time_s": tf, "autostart": False, "lockstep_timeout_s": STALL_TIMEOUT_S,
               "visualization_period_s": float(options.visualization_period_s)}
     if spec.replanning.on:  # the plant must outwait the controller's deferred answer at a version's start
         values["lockstep_timeout_s"] = max(STALL_TIMEOUT_S, float(spec.replanning.wait_s) + 5.0)
     if options.hold_command_after_s is not None:  # fault injection: step with the held command (load-dependent)
         values.update(lockstep_timeout_action="hold", lockstep_timeout_s=float(options.hold_command_after_s))
+    values.update(spec.plant_values())  # the user's --plant-param (e.g. lockstep_timeout_s) has the last word
     return values
 
 
