@@ -219,18 +219,14 @@ def test_ideal_sensor_measures_the_truth_bit_for_bit(ros_context):
 
 
 def test_sensor_noise_is_seeded_and_latency_delays_by_whole_periods(ros_context):
-    import rclpy
-
     noise = [0.01, 0.001, 1e-4, 1e-5, 1e-4, 1e-5]
     runs = []
     for seed in (7, 7, 8):
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx)
-        try:
+        # a domain per run: the lockstep streams are transient-local, so a previous run's writer not yet
+        # cleaned up would replay its states to this run's subscribers
+        with private_context() as ctx:
             runs.append(run_with_truth(ctx, [Parameter("sensor_noise_std", value=noise),
                                              Parameter("sensor_seed", value=seed)], end=2.0)[1:3])
-        finally:
-            rclpy.try_shutdown(context=ctx)
     (m_a, t_a), (m_b, t_b), (m_c, _) = runs
     assert np.array_equal(m_a, m_b) and np.array_equal(t_a, t_b)  # same seed: bit-identical
     assert not np.array_equal(m_a[:, 1:], m_c[:, 1:])  # another seed: other noise

@@ -69,6 +69,13 @@ def play(path, rate: float = 1.0, topics=None, clock: bool = False, clock_hz: fl
     try:
         for t in selected:
             qos = _qos_from_recorded(qos_profiles(t.get("offered_qos_profiles", "")))
+            from . import topics as _topics
+            from rclpy.qos import DurabilityPolicy
+            known = _topics.TOPIC_TYPES.get(t["topic"])
+            if known is not None and known[1].durability == DurabilityPolicy.TRANSIENT_LOCAL:
+                # today's readers of a TSR topic (e.g. the controller's transient-local state subscription)
+                # match only a transient-local writer; older bags recorded these streams volatile
+                qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
             pubs[t["topic"]] = node.create_publisher(message_class(t["type"]), t["topic"], qos)
         clock_pub = None
         if clock:
