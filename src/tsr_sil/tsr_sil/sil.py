@@ -451,7 +451,7 @@ def _fly(loop: Loop, mon: Monitor, tf: float, timeout_s: float, t1: float, quiet
     after the end the runner waits as long as samples keep arriving, and fails the run (IncompleteRun, with the
     counts) only after STREAM_IDLE_S of spinning without one. A plant that stalled fails the run with its reason."""
     deadline = t1 + timeout_s
-    last_report = t1
+    last_report = t1 - 3.0  # the first spin reports: a flight shows its progress from t = 0
     idle_s, received = 0.0, -1
     while True:
         before = time.monotonic()
