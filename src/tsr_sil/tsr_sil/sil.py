@@ -24,7 +24,7 @@ from .sil_args import (CONTROLLERS, GRAPH_CHECK_S, MODELS, PLANT_MODELS, UsageEr
 from .sil_children import ChildDied, Children, executable
 from .sil_monitor import IncompleteStreams, Monitor, json_safe, stream_report
 from .spec import RunnerOptions, RunSpec
-from .summary import PlantReport, RunSummary, build as build_summary, reference_of
+from .summary import PlantReport, RunSummary, build as build_summary, format_summary, reference_of  # noqa: F401
 
 # after the plant ended: spinning time without a new sample after which missing samples fail the run
 STREAM_IDLE_S = 30.0
@@ -483,54 +483,6 @@ def _fly(loop: Loop, mon: Monitor, tf: float, timeout_s: float, t1: float, quiet
 
 def _missing_text(missing: dict) -> str:
     return ", ".join(f"{n} {name.replace('_', ' ')}" for name, n in missing.items() if n)
-
-
-def format_summary(s: dict) -> str:
-    f = s["fuel"]
-    verdict = ("captured" if s.get("captured") else "NOT captured") + \
-        f" (C within {s['capture_tolerance_m']:g} m of the capture point at t_f)"
-    lines = [
-        f"run {s.get('status', '?')}: {verdict}",
-        f"plan: {s['plan_model']} model, t_f = {s['tf_s']:.1f} s; plant: {s['plant_model']}; "
-        f"controller: {s['controller']} ({s['gain_schedule']} gains); deviation: {s['deviation']}",
-        f"final error to capture point: C {s['final_error_C_m'] * 1e3:.1f} mm, B {s['final_error_B_m']:.3f} m",
-    ]
-    if "max_error_l" in s:
-        settled = s.get("settling_time_s")
-        settled = f"{settled:.1f} s" if isinstance(settled, (int, float)) and math.isfinite(settled) else "never"
-        lines.append(f"tracking error max / rms: l {s['max_error_l']:.4f} / {s['rms_error_l']:.4f} m, "
-                     f"theta {s['max_error_theta']:.2e} / {s['rms_error_theta']:.2e} rad, "
-                     f"phi {s['max_error_phi']:.2e} / {s['rms_error_phi']:.2e} rad; "
-                     f"settled (C within 0.05 m) at {settled}")
-    lines.append(f"fuel: F_Bx {f['F_Bx']:.3f}, F_Bz {f['F_Bz']:.3f}, F_M {f['F_M']:.3f}, total {f['total']:.3f} N s;"
-                 f" J = {f['J']:.4f} N^2 s")
-    sat = ", ".join(f"{k} {v:.1f}%" for k, v in s["saturation_percent"].items())
-    clipped = ", ".join(f"{k} {v:.1f}%" for k, v in s["controller_clipped_percent"].items())
-    lines.append(f"saturation (applied input on a limit): {sat}; clipped by the controller: {clipped}")
-    if s["lockstep_timeouts"] or s["rejected_commands"]:
-        lines.append(f"WARNING: {s['lockstep_timeouts']} lockstep timeouts, {s['rejected_commands']} rejected commands")
-    st = s.get("stream", {})
-    ignored = sum(st.get("states_ignored", {}).values()) + sum(st.get("applied_ignored", {}).values())
-    if st.get("states_missing") or ignored or st.get("trajectories_rejected"):
-        lines.append(f"WARNING: {st.get('states_missing')} states missing; ignored {st.get('states_ignored')} states, "
-                     f"{st.get('applied_ignored')} applied commands, {st.get('trajectories_rejected')} trajectories"
-                     f" (last: {st.get('last_ignored_reason')})")
-    if s.get("min_tether_tension_N") is not None:
-        lines.append(f"tether tension at C: min {s['min_tether_tension_N']:.4f} N, slack (< 0) "
-                     f"{s['slack_percent']:.1f}% of the periods")
-    if s.get("diverged"):
-        lines.append(f"WARNING: plant {s['diverged']}")
-    if s.get("replanning"):
-        r = s["replanning"]
-        st = r["replan_solve_time_s"]
-        times = f"max {st['max']:.3f} s, p95 {st['p95']:.3f} s" if st["max"] is not None else "none"
-        lines.append(f"replanning every {r['period_s']:g} s (latency {r['latency_s']:g} s): {r['replan_count']} "
-                     f"replans, {r['replan_failures']} failed, {r['late_replans']} late; solve time {times}")
-    lines.append(f"wall {s['wall_s']:.2f} s, real-time factor {s['real_time_factor']:.0f}x, "
-                 f"{s['steps_per_s']:.0f} steps/s")
-    if s.get("bag"):
-        lines.append(f"bag: {s['bag']}")
-    return "\n".join(lines)
 
 
 def _fail(args, message: str, code: int) -> int:
