@@ -5,6 +5,7 @@ plan's mesh cut at the replan time), then per mesh: build or fetch the NLP (SOLV
 (`_nlp_inputs`: kinematic guess, or the previous solution transferred primal and dual), solve with IPOPT, estimate
 the error (`_solve_mesh`), and refine until the error is below tolerance (`_next_mesh`); the accepted mesh may be
 solved once more to the tight IPOPT tolerance (polish). `_success` checks the solution and packs the PlanResult.
+Size: ~500 lines, the refinement loop and its result in one place.
 """
 from __future__ import annotations
 

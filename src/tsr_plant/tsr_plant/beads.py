@@ -31,6 +31,7 @@ semi-implicit (IMEX) symplectic Euler: gravity gradient, Coriolis, thrust, inflo
 in the strain along the segment direction frozen at the step start), which is a tridiagonal solve for
 the segment tensions (Thomas algorithm, O(N)); tension >= 0 via a two-pass active set.  The robot
 enters the tridiagonal system through its 2x2 effective inverse mass at C (translation + rotation).
+Size: ~530 lines, the string's equations, inflow and integrator together (they share the state layout).
 """
 from __future__ import annotations
 

@@ -5,6 +5,7 @@ a SingleThreadedExecutor (the planner's service is a coroutine), the lockstep lo
 (about 3x faster here; the planner stays idle on the first one).
 `--processes`: each node is its own OS process started through its `ros2 run` executable, tied to
 this process's life; this process only calls services, watches the children, monitors and records.
+Size: one file for the runner's one flow (start, plan, fly, summarize, close the bag), ~520 lines.
 """
 from __future__ import annotations
 
