@@ -289,10 +289,23 @@ def test_replay_through_the_ros_sil_reproduces_the_campaign_row(tmp_path, capsys
     capsys.readouterr()
     bag = tmp_path / "run.mcap"
     assert campaign.main(["replay", "1", "--out", str(out), "--bag", str(bag), "--json"]) == 0
-    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    printed = capsys.readouterr()
+    summary = json.loads(printed.out.strip().splitlines()[-1])
+    assert "replay of run 1: PASS" in printed.err, printed.err[-2000:]
     assert sum(1 for _ in BagReader(bag).messages(["/tsr/state"])) == row["steps"] + 1
     assert summary["final_error_C_m"] == row["final_error_C_m"]
     assert summary["fuel"]["total"] == row["fuel_total"] and summary["fuel"]["J"] == row["J"]
+
+
+def test_a_replay_that_differs_from_its_row_fails():
+    from tsr_sil.campaign_runs import replay_verdict
+
+    row = {"status": "ok", "final_error_C_m": 1e-4, "fuel_total": 57.9, "J": 3.28}
+    same = {"final_error_C_m": 1e-4, "fuel": {"total": 57.9, "J": 3.28}}
+    assert replay_verdict(row, same)[0] is True
+    ok, why = replay_verdict(row, {**same, "fuel": {"total": 57.9 + 1e-12, "J": 3.28}})
+    assert ok is False and "fuel_total" in why
+    assert replay_verdict(None, same)[0] is None and replay_verdict({**row, "status": "failed"}, same)[0] is None
 
 
 def test_a_campaign_on_the_truth_plant_disperses_the_tether(tmp_path):

@@ -335,8 +335,50 @@ def sil_has_plant_param() -> bool:
     return any("--plant-param" in a.option_strings for a in sil.build_parser()._actions)
 
 
+def recorded_row(out: Path, run_id: int) -> dict | None:
+    """The results row of `run_id` in a campaign's output directory, or None (no results, run not flown)."""
+    from .campaign_store import RESULTS_DIR, read_results
+
+    try:
+        table = read_results(Path(out) / RESULTS_DIR)
+    except CampaignError:
+        return None
+    rows = [r for r in table.to_pylist() if r.get("run_id") == run_id]
+    return rows[-1] if rows else None
+
+
+# what a replay through the ROS graph must reproduce of its row, bit for bit (the core loop equals the graph)
+REPLAY_COMPARED = (("final_error_C_m", "final_error_C_m"), ("fuel_total", ("fuel", "total")),
+                   ("J", ("fuel", "J")))
+
+
+def replay_verdict(row: dict | None, summary: dict) -> tuple[bool | None, str]:
+    """(PASS?, one line): the replay's numbers against its campaign row (None: nothing to compare)."""
+    if row is None:
+        return None, "no results row for this run: nothing to compare"
+    if row.get("status") != "ok":
+        return None, f"the row's status is {row.get('status')!r}: nothing to compare"
+    diffs = []
+    for col, key in REPLAY_COMPARED:
+        got = summary
+        for k in (key if isinstance(key, tuple) else (key,)):
+            got = got.get(k) if isinstance(got, dict) else None
+        want = row.get(col)
+        if got != want:
+            diffs.append(f"{col} {want!r} in the row, {got!r} replayed")
+    if diffs:
+        return False, "; ".join(diffs)
+    return True, ", ".join(f"{col} {row[col]!r}" for col, _ in REPLAY_COMPARED) + " equal to the row, bit for bit"
+
+
 def replay(c: Campaign, out: Path, run_id: int, bag: Path | None, as_json: bool) -> int:
+    """Re-fly run `run_id` through the ROS graph and compare it with its row: PASS (exit 0) when the final error,
+    fuel and J are the row's bit for bit, FAIL (exit 1) otherwise; the summary is printed as tsr-sil prints it."""
+    import json
+
     from . import sil
+    from .summary import format_summary
+    from tsr_msgs_py.metrics import json_safe
 
     if not 0 <= run_id < c.runs:
         raise CampaignError(f"run id {run_id} outside 0..{c.runs - 1}")
@@ -346,9 +388,22 @@ def replay(c: Campaign, out: Path, run_id: int, bag: Path | None, as_json: bool)
         plan_path.parent.mkdir(parents=True, exist_ok=True)
         traj.save(plan_path)
     argv = replay_argv(c, run_id, plan_path, bag, as_json)
-    if any(a == "--plant-param" for a in argv) and not sil_has_plant_param():
-        raise CampaignError("replay needs tsr-sil --plant-param (not in this build) to pass the dispersed values: "
-                            + " ".join(argv))
     print(f"[tsr-campaign] replay run {run_id}: tsr-sil {' '.join(argv)}", file=sys.stderr, flush=True)
-    return sil.main(argv)
-
+    try:
+        spec, options = sil.validate(sil.build_parser().parse_args(argv))
+    except sil.UsageError as exc:
+        raise CampaignError(f"replay: {exc}") from None
+    try:
+        summary = sil.run(spec, options)
+    except sil.Interrupted:
+        print("tsr-campaign: replay interrupted; the bag (if any) is finalized", file=sys.stderr)
+        return 130
+    except (sil.UsageError, RuntimeError, TimeoutError) as exc:
+        print(f"tsr-campaign: replay of run {run_id} failed: {exc}", file=sys.stderr)
+        return 1
+    summary = json_safe(summary)
+    print(json.dumps(summary, allow_nan=False) if as_json else format_summary(summary))
+    ok, why = replay_verdict(recorded_row(out, run_id), summary)
+    verdict = {True: "PASS", False: "FAIL", None: "NO ROW"}[ok]
+    print(f"tsr-campaign: replay of run {run_id}: {verdict}: {why}", file=sys.stderr)
+    return 1 if ok is False else 0
