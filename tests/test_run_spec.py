@@ -40,7 +40,7 @@ def test_defaults_and_json_round_trip():
     ({"beads": 5}, "beads"),
     ({"sensors": {"sensor_typo": 1}}, "sensors"),
     ({"actuators": {"command_drop_probability": 2.0}}, "actuators"),
-    ({"approach": "tether-aware"}, "approach"),  # not registered (yet)
+    ({"approach": "no-such-approach"}, "approach"),  # not registered
     ({"replanning": Replanning(period_s=10.0, latency_s=10.0)}, "replanning.latency_s"),
     ({"tf_s": 1e9}, "tf_s"),
     ({"controller": "pid"}, "controller"),

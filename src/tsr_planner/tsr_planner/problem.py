@@ -53,8 +53,8 @@ TRANSCRIPTIONS = ("lgr", "zoh")
 ZOH_SOLVERS = ("ipopt", "fatrop")
 # The controller's control period: it holds each command this long (tsr_controller.controller_node's
 # control_period_s default, tsr_plant's PlantConfig.control_period_s). The planner's one copy: the ZOH
-# transcription's grid and accuracy.resimulate's hold.
-CONTROL_PERIOD_S = 0.1
+# transcription's grid and accuracy.resimulate's hold. One constant for the whole project (tsr_plant.scenario).
+CONTROL_PERIOD_S = scenario.CONTROL_PERIOD_S
 
 
 # -------------------------------------------------------------------------------------------- config

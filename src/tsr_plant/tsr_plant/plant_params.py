@@ -75,6 +75,18 @@ PARAMS += [
               (0, MAX_LATENCY_PERIODS)),
     ParamSpec("sensor_seed", 0, "seed of the sensor noise (PCG64): same seed, same noise", (0, 2**31 - 1)),
 ]
+# relative-navigation and deployer sensor (tsr_plant.navigation; seeded by sensor_seed), read by the approaches
+# that declare needs_navigation (tsr_sil.core_loop.PeriodInputs); ideal by default
+PARAMS += [
+    ParamSpec("nav_noise_std", [0.0] * 6, "navigation: 1-sigma white noise on [x_C, z_C, vx_C, vz_C, phi, phi_dot] "
+              "(m, m, m/s, m/s, rad, rad/s), >= 0"),
+    ParamSpec("nav_bias", [0.0] * 6, "navigation: constant bias on [x_C, z_C, vx_C, vz_C, phi, phi_dot]"),
+    ParamSpec("nav_latency_periods", 0, "navigation: latency in whole control periods", (0, MAX_LATENCY_PERIODS)),
+    ParamSpec("deployer_noise_std", [0.0] * 3, "deployer: 1-sigma white noise on [l0, l0_dot, tension_P] "
+              "(m, m/s, N), >= 0"),
+    ParamSpec("deployer_bias", [0.0] * 3, "deployer: constant bias on [l0, l0_dot, tension_P]"),
+    ParamSpec("deployer_latency_periods", 0, "deployer: latency in whole control periods", (0, MAX_LATENCY_PERIODS)),
+]
 # actuator errors, faults and command drops (tsr_plant.actuators; docs/campaign.md); all nominal by default
 PARAMS += [*actuators.PARAMS, *actuators.INITIAL_RATE_PARAMS]
 
@@ -88,6 +100,15 @@ def sensor_config_from_values(v: dict) -> SensorConfig:
     """Validated sensor model from parameter values; raises ModelError with the reason."""
     return SensorConfig(noise_std=tuple(v["sensor_noise_std"]), bias=tuple(v["sensor_bias"]),
                         latency_periods=v["sensor_latency_periods"], seed=v["sensor_seed"])
+
+
+def nav_sensor_config_from_values(v: dict):
+    """Validated relative-navigation + deployer sensor model (tsr_plant.navigation.NavSensorConfig)."""
+    from .navigation import NavSensorConfig
+    return NavSensorConfig(nav_noise_std=tuple(v["nav_noise_std"]), nav_bias=tuple(v["nav_bias"]),
+                           nav_latency_periods=v["nav_latency_periods"],
+                           deployer_noise_std=tuple(v["deployer_noise_std"]), deployer_bias=tuple(v["deployer_bias"]),
+                           deployer_latency_periods=v["deployer_latency_periods"], seed=v["sensor_seed"])
 
 
 def defaults() -> dict:
@@ -121,6 +142,7 @@ def config_from_values(v: dict) -> PlantConfig:
         x0[2] += math.radians(v["deviation_angle_deg"])
     limits = scenario.InputLimits(v["deploy_accel_min"], v["deploy_accel_max"], v["thrust_max"])
     sensor_config_from_values(v)  # validate the sensor parameters with the rest
+    nav_sensor_config_from_values(v)
     return PlantConfig(variant=v["model_variant"], params=params, control_period_s=v["control_period_s"],
                        substeps=int(v["substeps"]), integrator=v["integrator"], limits=limits,
                        initial_state=tuple(x0), end_time_s=v["end_time_s"], timing_mode=v["timing_mode"],

@@ -34,6 +34,10 @@ class Quantity:
 _INF = math.inf
 _CH = ("l", "l_dot", "theta", "theta_dot", "phi", "phi_dot")
 _CH_UNITS = ("m", "m/s", "rad", "rad/s", "rad", "rad/s")
+_NAV = ("x_C", "z_C", "vx_C", "vz_C", "phi", "phi_dot")  # tsr_plant.navigation.NAV_CHANNELS
+_NAV_UNITS = ("m", "m", "m/s", "m/s", "rad", "rad/s")
+_DEP = ("l0", "l0_dot", "tension_P")  # tsr_plant.navigation.DEPLOYER_CHANNELS
+_DEP_UNITS = ("m", "m/s", "N")
 QUANTITIES: dict[str, Quantity] = {q.name: q for q in [
     Quantity("l0", "initial_length_m", None, "m", "initial tether length (before the chapter deviation)", 0.0, 1e6,
              True),
@@ -64,6 +68,18 @@ QUANTITIES: dict[str, Quantity] = {q.name: q for q in [
     *[Quantity(f"sensor_bias_{c}", "sensor_bias", i, u, f"constant bias on {c}") for i, (c, u) in
       enumerate(zip(_CH, _CH_UNITS))],
     Quantity("sensor_latency", "sensor_latency_periods", None, "periods", "measurement latency", 0, 1000,
+             integer=True),
+    # relative-navigation and deployer sensor (tsr_plant.navigation), read by the approaches (tether-aware ...)
+    *[Quantity(f"nav_noise_{c}", "nav_noise_std", i, u, f"navigation: 1-sigma white noise on {c}", 0.0, _INF)
+      for i, (c, u) in enumerate(zip(_NAV, _NAV_UNITS))],
+    *[Quantity(f"nav_bias_{c}", "nav_bias", i, u, f"navigation: constant bias on {c}") for i, (c, u) in
+      enumerate(zip(_NAV, _NAV_UNITS))],
+    Quantity("nav_latency", "nav_latency_periods", None, "periods", "navigation latency", 0, 1000, integer=True),
+    *[Quantity(f"deployer_noise_{c}", "deployer_noise_std", i, u, f"deployer: 1-sigma white noise on {c}", 0.0,
+               _INF) for i, (c, u) in enumerate(zip(_DEP, _DEP_UNITS))],
+    *[Quantity(f"deployer_bias_{c}", "deployer_bias", i, u, f"deployer: constant bias on {c}") for i, (c, u) in
+      enumerate(zip(_DEP, _DEP_UNITS))],
+    Quantity("deployer_latency", "deployer_latency_periods", None, "periods", "deployer latency", 0, 1000,
              integer=True),
     Quantity("fault_thruster", "fault_thruster", None, "-", "thruster with a fault (none: no fault)",
              choices=("none", "F_Bx", "F_Bz", "F_M")),

@@ -225,6 +225,10 @@ def execute(c: Campaign, out: Path, *, workers: int, scheduler: str | None, resu
             trace_every: int = 0,
             flush_every_s: float = 10.0, chunk: int = 1, trajectory=None) -> dict:
     """Run the campaign; returns a summary dict. Raises CampaignError for bad input before writing anything."""
+    from .approaches import uses_plan
+    if not uses_plan(getattr(c, "approach", "chapter")):  # its own guidance: the store and report need the plan
+        raise CampaignError(f"approach {c.approach}: tsr-campaign flies only approaches that track the chapter "
+                            "plan in this build; fly this file with bench/approach_campaign.py FILE --out RESULTS")
     t_start = time.monotonic()
     out = Path(out)
     _check_out_dir(out)

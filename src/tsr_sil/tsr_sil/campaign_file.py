@@ -41,6 +41,7 @@ class Campaign:
     correlations: tuple = ()  # ((names, Cholesky factor), ...) of correlated normal dispersions
     sweep: tuple = ()  # ((quantity, values), ...): one or two swept quantities
     runs_per_point: int = 0  # a sweep's Monte Carlo runs per point (runs = points x runs_per_point)
+    approach: str = "chapter"  # the per-state controller (tsr_sil.approaches); not chapter: its own guidance
 
     @property
     def sweep_names(self) -> tuple:
@@ -58,6 +59,8 @@ class Campaign:
             for k in ("correlations", "sweep", "runs_per_point"):
                 if not d[k]:
                     d.pop(k)
+        if d.get("approach") == "chapter":  # and one of before approaches
+            d.pop("approach")
         d["dispersions"] = [dataclasses.asdict(x) for x in self.dispersions]
         return json.loads(json.dumps(d, default=list))
 
@@ -75,7 +78,8 @@ class Campaign:
 
 
 _TOP_KEYS = {"name", "scenario", "deviation", "runs", "seed", "plant", "planner", "controller", "dispersions",
-             "capture_tolerance_m", "end_time_s", "schema", "plan", "plan_sha256", "correlations", "sweep"}
+             "capture_tolerance_m", "end_time_s", "schema", "plan", "plan_sha256", "correlations", "sweep",
+             "approach"}
 
 
 def _section(data: dict, key: str, allowed: set) -> dict:
@@ -299,11 +303,13 @@ def parse_campaign(data, text: str = "", default_name: str = "campaign", runs_ov
         points *= len(vals)
     if runs * points > MAX_RUNS:
         raise CampaignError(f"sweep: {points} points x {runs} runs is more than {MAX_RUNS} runs")
+    from .approaches import APPROACHES
+    approach = _choice("approach", data.get("approach", "chapter"), sorted(APPROACHES))
     plan_file, plan_sha = _pinned_plan(data, base_dir)
     c = Campaign(name=name, runs=runs * points, seed=seed, deviation=deviation, plant_model=variant, rate_hz=float(rate),
                  plant_params=_params("plant", plant), plan_model=plan_model, tf_s=tf, min_tension_N=tmin,
                  controller=kind, schedule=schedule, controller_params=_params("controller", ctrl),
                  capture_tolerance_m=float(tol), end_time_s=None if end is None else float(end),
                  dispersions=dispersions, source=text, plan_file=plan_file, plan_sha256=plan_sha,
-                 correlations=correlations, sweep=sweep, runs_per_point=runs if sweep else 0)
+                 correlations=correlations, sweep=sweep, runs_per_point=runs if sweep else 0, approach=approach)
     return c

@@ -95,7 +95,8 @@ def run_spec(c: Campaign, values: dict, seed: int):
     try:
         return RunSpec(deviation=c.deviation, plant_model=c.plant_model, rate_hz=c.rate_hz, plan_model=c.plan_model,
                        tf_s=c.tf_s, min_tension_N=c.min_tension_N, controller=c.controller, schedule=c.schedule,
-                       controller_params=dict(c.controller_params), **fields)
+                       controller_params=dict(c.controller_params), approach=getattr(c, "approach", "chapter"),
+                       **fields)
     except SpecError as exc:
         raise CampaignError(f"invalid plant or controller settings: {exc}") from None
 

@@ -210,6 +210,38 @@ def plan_uncached(spec: PlanSpec):
 
 
 # --------------------------------------------------------------------------------------------- the loop
+@dataclasses.dataclass(frozen=True)
+class PeriodInputs:
+    """What a controller that declares `needs_navigation = True` receives each period instead of y alone: the
+    sensors' outputs only (the plant's beads never pass through here).
+
+    y: the polar measurement (as /tsr/state); nav, deployer: the relative-navigation and deployer readings
+    delivered now (tsr_plant.navigation, stamped with their sample times); previous_command: the command the
+    controller issued for the previous period (zeros at the first); line_force_C: a PERFECT load cell at C
+    (x, z) [N], given only to a controller that also declares `needs_load_cell = True` (an idealization)."""
+
+    t_ns: int
+    y: tuple
+    nav: object
+    deployer: object
+    previous_command: tuple
+    line_force_C: tuple | None = None
+
+
+def load_cell_C(plant) -> tuple[float, float]:
+    """The perfect load cell at C (truth): the line's force on the robot at C (x, z) [N]; zero without beads'
+    line segment (straight-tether plants: the tension along C -> P)."""
+    from tsr_plant.navigation import line_force_at_C
+
+    if plant.beads is not None:
+        f = line_force_at_C(plant.beads)
+        return float(f[0]), float(f[1])
+    r_c = model.point_C(plant.x)
+    tension = float(plant.tether_state()["tension_C_N"])
+    d = -r_c / float(np.linalg.norm(r_c))
+    return tension * float(d[0]), tension * float(d[1])
+
+
 @dataclasses.dataclass
 class LoopResult:
     status: str  # ok | diverged | failed
@@ -288,15 +320,29 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
 
     w0, c0 = time.perf_counter(), time.process_time()
     versions = None
-    flown = {int(round(trajectory.start_time * 1e9)): trajectory}
+    flown = {} if trajectory is None else {int(round(trajectory.start_time * 1e9)): trajectory}
     if replanner is not None:
         versions = TrajectoryVersions()
         versions.add(trajectory, 0, replanner.capture_ns)
-    end = float(trajectory.t[-1]) if cfg.end_time_s is None else float(cfg.end_time_s)
+    if cfg.end_time_s is not None:
+        end = float(cfg.end_time_s)
+    elif trajectory is not None:
+        end = float(trajectory.t[-1])
+    else:  # an approach that plans its own reference: its t_f plus the capture hold
+        end = approaches.end_time_s(cfg)
     plant, sensor, actuators = build_plant(cfg.plant, end)
     ctrl = approaches.make(cfg, trajectory, **({"reference": _fast_reference(trajectory)}
                                               if cfg.approach == "chapter" else {}))
     has_mode = hasattr(ctrl, "mode")
+    nav_sensor = None
+    if getattr(ctrl, "needs_navigation", False):  # the sensors' outputs, one PeriodInputs per period
+        from tsr_plant import plant_params
+        from tsr_plant.navigation import NavSensor
+        nav_values = plant_defaults()
+        nav_values.update(plant_params.check(cfg.plant))
+        nav_sensor = NavSensor(plant_params.nav_sensor_config_from_values(nav_values))
+        wants_load_cell = bool(getattr(ctrl, "needs_load_cell", False))
+        previous = (0.0, 0.0, 0.0, 0.0)
     period_ns = plant.config.period_ns
     ts, xs, ys, applied, commanded, refs = [], [], [], [], [], []
     modes = {"tracking": 0, "holding_final": 0, "waiting": 0, "invalid_state": 0}
@@ -325,7 +371,13 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
             sel = versions.on_state(t_ns)
             if sel.trajectory is not None and sel.trajectory is not ctrl.trajectory:
                 ctrl.set_trajectory(sel.trajectory)
-        u = command(t_ns, y)
+        if nav_sensor is None:
+            u = command(t_ns, y)
+        else:
+            nav, dep = nav_sensor.measure_plant(plant)
+            u = command(t_ns, PeriodInputs(t_ns, tuple(y), nav, dep, previous,
+                                           load_cell_C(plant) if wants_load_cell else None))
+            u = previous = tuple(float(v) for v in u)
         if has_mode:
             mode, x_ref = ctrl.mode, getattr(ctrl, "x_ref", None)
             modes[mode] = modes.get(mode, 0) + 1
@@ -383,13 +435,19 @@ def summarize(res: LoopResult, trajectory, d: float | None = None, spec=None):
 
     if spec is None:
         spec = getattr(res.config, "spec", None) or RunSpec()
-    reference = summary.reference_of(res.versions, trajectory) if res.versions else trajectory
-    tf = float(trajectory.t[-1] + trajectory.start_time)
+    extra = {}
+    if trajectory is None:  # an approach with its own guidance: no chapter reference to track
+        from . import approaches
+        reference, tf = None, approaches.capture_time_s(spec)
+        extra["capture"] = summary.capture_check(spec, res.t, res.x, tf, d, res.applied)
+    else:
+        reference = summary.reference_of(res.versions, trajectory) if res.versions else trajectory
+        tf = float(trajectory.t[-1] + trajectory.start_time)
     return summary.build(spec, runner="core", t=res.t, x=res.x, applied=res.applied, reference=reference,
                          status=res.status, reason=res.reason, plant=res.plant_report,
                          plan_info=dict(getattr(trajectory, "info", {}) or {}), tf_s=tf, wall_s=res.wall_s, d=d,
                          modes=dict(res.modes), dropped_commands=int(res.plant_stats.get("dropped_commands", 0)),
-                         processes=False, metrics_from="truth", lockstep_timeouts=0, rejected_commands=0)
+                         processes=False, metrics_from="truth", lockstep_timeouts=0, rejected_commands=0, **extra)
 
 
 # --------------------------------------------------------------------------------------------- tsr-sil mirror

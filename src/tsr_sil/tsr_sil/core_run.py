@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import core_loop
+from . import approaches, core_loop
 from .spec import RunSpec
 from .summary import RunSummary
 
@@ -29,7 +29,7 @@ def fly(spec: RunSpec, trajectory=None, *, cache_dir: Path | None | bool = True)
         r = spec.replanning
         replanner = core_loop.Replanner(spec.plan_spec(), ReplanConfig(r.period_s, r.latency_s, r.min_horizon_s))
         trajectory = replanner.trajectory
-    elif trajectory is None:
+    elif trajectory is None and approaches.uses_plan(spec.approach):
         trajectory = trajectory_of(spec, cache_dir)
     res = core_loop.fly(spec.loop_config(), trajectory, record_y=False, replanner=replanner)
     out = core_loop.summarize(res, trajectory, spec=spec)

@@ -483,7 +483,17 @@ def format_summary(s: dict) -> str:
         f"controller: {s['controller']} ({s['gain_schedule']} gains); deviation: {s['deviation']}",
         f"final error to capture point: C {s['final_error_C_m'] * 1e3:.1f} mm, B {s['final_error_B_m']:.3f} m",
     ]
-    if "max_error_l" in s:
+    cap = s.get("capture")
+    if cap:  # an approach with its own guidance: no chapter plan, the capture checked at t_f and at the end
+        def mm(v):
+            return "n/a" if v is None else f"{v * 1e3:.1f} mm"
+        lines[1] = (f"approach: {s['approach']} (own guidance, t_f = {s['tf_s']:.1f} s); plant: {s['plant_model']}; "
+                    f"deviation: {s['deviation']}")
+        lines[0] = lines[0].replace(" at t_f)", " at t_f and at the end)")
+        lines.append(f"C to the capture point: at t_f {mm(cap['error_C_at_tf_m'])}, at the end {mm(cap['error_C_end_m'])}"
+                     f", max over the hold {mm(cap['max_error_C_hold_m'])}; fuel to t_f "
+                     + ("n/a" if cap["fuel_to_tf_Ns"] is None else f"{cap['fuel_to_tf_Ns']:.3f} N s"))
+    if s.get("max_error_l") is not None:
         settled = s.get("settling_time_s")
         settled = f"{settled:.1f} s" if isinstance(settled, (int, float)) and math.isfinite(settled) else "never"
         lines.append(f"tracking error max / rms: l {s['max_error_l']:.4f} / {s['rms_error_l']:.4f} m, "
@@ -493,16 +503,23 @@ def format_summary(s: dict) -> str:
     lines.append(f"fuel: F_Bx {f['F_Bx']:.3f}, F_Bz {f['F_Bz']:.3f}, F_M {f['F_M']:.3f}, total {f['total']:.3f} N s;"
                  f" J = {f['J']:.4f} N^2 s")
     sat = ", ".join(f"{k} {v:.1f}%" for k, v in s["saturation_percent"].items())
-    clipped = ", ".join(f"{k} {v:.1f}%" for k, v in s["controller_clipped_percent"].items())
-    lines.append(f"saturation (applied input on a limit): {sat}; clipped by the controller: {clipped}")
-    if s["lockstep_timeouts"] or s["rejected_commands"]:
+    if s.get("controller_clipped_percent") is not None:
+        clipped = ", ".join(f"{k} {v:.1f}%" for k, v in s["controller_clipped_percent"].items())
+        lines.append(f"saturation (applied input on a limit): {sat}; clipped by the controller: {clipped}")
+    else:
+        lines.append(f"saturation (applied input on a limit): {sat}")
+    if s.get("lockstep_timeouts") or s.get("rejected_commands"):
         lines.append(f"WARNING: {s['lockstep_timeouts']} lockstep timeouts, {s['rejected_commands']} rejected commands")
-    st = s.get("stream", {})
+    st = s.get("stream") or {}
     ignored = sum(st.get("states_ignored", {}).values()) + sum(st.get("applied_ignored", {}).values())
     if st.get("states_missing") or ignored or st.get("trajectories_rejected"):
         lines.append(f"WARNING: {st.get('states_missing')} states missing; ignored {st.get('states_ignored')} states, "
                      f"{st.get('applied_ignored')} applied commands, {st.get('trajectories_rejected')} trajectories"
                      f" (last: {st.get('last_ignored_reason')})")
+    t = s.get("tether") or {}
+    if t.get("peak_substep_tension_C_N") is not None:
+        lines.append(f"peak line tension over every integrator substep: C {t['peak_substep_tension_C_N']:.3f} N, "
+                     f"P {t['peak_substep_tension_P_N']:.3f} N; max bow {t['max_bow_m']:.1f} m")
     if s.get("min_tether_tension_N") is not None:
         lines.append(f"tether tension at C: min {s['min_tether_tension_N']:.4f} N, slack (< 0) "
                      f"{s['slack_percent']:.1f}% of the periods")
@@ -538,7 +555,14 @@ def main(argv=None) -> int:
             print(f"tsr-sil: {exc}", file=sys.stderr)
             return 2
         try:
-            summary = run(spec, options)
+            if spec.approach != "chapter":  # the ROS graph runs only the chapter's approach: the core loop
+                from .core_run import fly
+                if not args.quiet:
+                    print(f"tsr-sil: approach {spec.approach} flies the core loop (in-process, no ROS graph)",
+                          file=sys.stderr)
+                summary = fly(spec)
+            else:
+                summary = run(spec, options)
         except UsageError as exc:
             print(f"tsr-sil: {exc}", file=sys.stderr)
             return 2

@@ -12,6 +12,7 @@ from tsr_msgs_py.cli_checks import OneLineParser  # errors: one stderr line, exi
 from tsr_plant import model, scenario
 from tsr_plant.plant_core import PLANT_VARIANTS
 
+from .approaches import APPROACHES
 from .spec import CONTROLLER_KINDS, Replanning, RunnerOptions, RunSpec, SpecError
 
 MODELS = model.VARIANTS
@@ -30,7 +31,7 @@ FIELD_OPTIONS = {
     "replanning.min_horizon_s": "--replan-min-horizon", "replanning.wait_s": "--replan-wait", "plan_file": "--plan",
     "scenario": "--scenario", "timeout_s": "--timeout", "graph_check_s": "--graph-check",
     "visualization_period_s": "--vis-period", "capture_tolerance_m": "--capture-tolerance",
-    "hold_command_after_s": "--hold-command-after",
+    "hold_command_after_s": "--hold-command-after", "approach": "--approach",
 }
 
 
@@ -78,6 +79,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="tracking law; open-loop applies u* only, attitude-only closes only the phi loop")
     g.add_argument("--schedule", default="scheduled", choices=["scheduled", "constant"], help="theta gain schedule")
     g.add_argument("--rate", type=float, default=scenario.CONTROL_RATE_HZ, metavar="HZ", help="control rate [Hz]")
+    g.add_argument("--approach", default="chapter", choices=sorted(APPROACHES), metavar="NAME",
+                   help=f"guidance and control: {', '.join(sorted(APPROACHES))} (docs/approach.md; tether-aware and "
+                        "free-flyer close the loop through the line-force estimator, tether-aware-loadcell reads a "
+                        "perfect load cell at C, an idealization). Not chapter: its own guidance to t_f = --tf "
+                        "(default 230 s) plus a 20 s capture hold, flown by the core loop (no ROS graph yet)")
     g = p.add_argument_group("plan")
     g.add_argument("--plan", type=Path, default=None, help="use this saved plan (tsr-plan --out) instead of planning")
     g.add_argument("--tf", type=float, default=None, metavar="S",
@@ -179,7 +185,7 @@ def spec_from_args(args) -> RunSpec:
             replanning=Replanning(period_s=args.replan_period, latency_s=args.replan_latency,
                                   min_horizon_s=args.replan_min_horizon, wait_s=args.replan_wait),
             plan_file=None if args.plan is None else str(args.plan),
-            capture_tolerance_m=args.capture_tolerance, **fields)
+            capture_tolerance_m=args.capture_tolerance, approach=getattr(args, "approach", "chapter"), **fields)
     except SpecError as exc:
         raise _usage(exc) from None
 
@@ -242,4 +248,8 @@ def check_writable(path: Path, option: str) -> None:
 def validate(args) -> tuple[RunSpec, RunnerOptions]:
     """Refuse bad options before any work starts (UsageError naming the option); the run's spec and options."""
     spec = spec_from_args(args)
-    return spec, options_from_args(args)
+    options = options_from_args(args)
+    if spec.approach != "chapter" and (options.processes or options.bag is not None):
+        raise UsageError(f"--approach {spec.approach}: the ROS graph (--processes, --bag) runs only the chapter "
+                         "approach; without them tsr-sil flies it on the core loop")
+    return spec, options

@@ -28,7 +28,8 @@ _ATTITUDE_GAINS = ("k_pph", "k_dph")
 # plant parameters the spec sets from its own fields (not through plant_params)
 _PLANT_MANAGED = ("model_variant", "control_period_s", "apply_deviation", "deviation_length_m", "deviation_angle_deg",
                   "n_beads", "sensor_seed", "actuator_seed", "end_time_s")
-_SENSOR_NAMES = ("sensor_noise_std", "sensor_bias", "sensor_latency_periods")
+_SENSOR_NAMES = ("sensor_noise_std", "sensor_bias", "sensor_latency_periods", "nav_noise_std", "nav_bias",
+                 "nav_latency_periods", "deployer_noise_std", "deployer_bias", "deployer_latency_periods")
 
 
 class FrozenParams(dict):
@@ -185,6 +186,12 @@ class RunSpec:
         tol = self.capture_tolerance_m
         if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol > 0):
             raise SpecError("capture_tolerance_m", f"{tol!r} must be a finite number > 0 m")
+        from .approaches import uses_plan
+        if not uses_plan(self.approach):  # an approach with its own guidance: no chapter plan, no replanning
+            if self.replanning.on:
+                raise SpecError("approach", f"{self.approach!r} plans its own guidance: no replanning")
+            if self.plan_file is not None:
+                raise SpecError("approach", f"{self.approach!r} plans its own guidance: no saved plan")
         if self.plan_file is not None and not isinstance(self.plan_file, str):
             raise SpecError("plan_file", f"{self.plan_file!r} must be a path (string) or None")
 

@@ -35,6 +35,8 @@ KEYS = (
     "stream", "metrics_from",
     # replanning (None without)
     "replanning", "replan_count", "replan_solve_time_s", "replan_failures", "late_replans",
+    # an approach with its own guidance (None for the chapter's): C's error at its t_f and at the end
+    "capture",
     # time
     "wall_s", "plan_wall_s", "real_time_factor", "steps_per_s",
 )
@@ -93,7 +95,9 @@ def _tether(report: PlantReport | None) -> dict:
             "min_tension_P_N": b["min_tension_P_N"], "max_tension_P_N": b["max_tension_P_N"],
             "slack_percent": slack, "max_bow_m": b["max_bow_m"], "max_bow_time_s": b["max_bow_time_s"],
             "max_bow_chord_m": b["max_bow_chord_m"], "final_chord_PC_m": b["chord_length_m"],
-            "final_paid_out_m": b["paid_out_length_m"]}
+            "final_paid_out_m": b["paid_out_length_m"],
+            "peak_substep_tension_C_N": b.get("max_substep_tension_C_N"),
+            "peak_substep_tension_P_N": b.get("max_substep_tension_P_N")}
         out["min_tether_tension_N"] = b["min_tension_C_N"]
     return out
 
@@ -133,6 +137,33 @@ def build(spec, *, runner: str, t, x, applied, reference, status: str, reason: s
     out["capture_tolerance_m"] = float(spec.capture_tolerance_m)
     out["captured"] = bool(out["completed"] and err is not None and math.isfinite(err)
                            and err <= spec.capture_tolerance_m)
+    cap = out["capture"]
+    if cap is not None:  # an approach's capture: within the tolerance at its t_f too (and still at the end)
+        e_tf = cap.get("error_C_at_tf_m")
+        out["captured"] = bool(out["captured"] and e_tf is not None and math.isfinite(e_tf)
+                               and e_tf <= spec.capture_tolerance_m)
+    return out
+
+
+def capture_check(spec, t, x, tf_s: float, d: float | None = None, applied=None) -> dict:
+    """C's distance to the capture point at the state nearest tf_s and at the end, and the largest distance over
+    [tf_s, end] (the capture hold); from the true states x (N+1, 6) at times t (N+1,); with `applied` (N, 4)
+    also the fuel up to tf_s (fuel_to_tf_Ns, integral of |F| over the three thrusters)."""
+    from tsr_msgs_py import metrics
+
+    t, x = np.asarray(t, float), np.asarray(x, float).reshape(-1, 6)
+    if not t.size:
+        return {"tf_s": float(tf_s), "error_C_at_tf_m": None, "error_C_end_m": None, "max_error_C_hold_m": None}
+    c, _b = metrics.points_c_b(x, spec.physical_d_m if d is None else float(d))
+    err = np.linalg.norm(c - np.asarray(metrics.CAPTURE_POINT_XZ_M, float), axis=1)
+    k = int(np.argmin(np.abs(t - tf_s)))
+    reached = abs(t[k] - tf_s) <= 1e-6
+    out = {"tf_s": float(tf_s), "error_C_at_tf_m": float(err[k]) if reached else None,
+           "error_C_end_m": float(err[-1]),
+           "max_error_C_hold_m": float(err[k:].max()) if reached else None, "fuel_to_tf_Ns": None}
+    if applied is not None and reached:
+        u = np.asarray(applied, float).reshape(-1, 4)[:k]
+        out["fuel_to_tf_Ns"] = metrics.fuel(t[:k + 1], u)["total"] if k else 0.0
     return out
 
 

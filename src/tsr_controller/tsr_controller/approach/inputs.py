@@ -24,14 +24,18 @@ class ApproachInputs:
     l0_dot: float  # pay-out rate [m/s]
     tension_P: float  # line tension measured at the reel [N]
     line_force_C: tuple | None = None  # force of the line on the robot at C (x, z) [N]; None: not measured
+    # the line force the attitude reference follows, if not line_force_C (an estimator's smoothed one) [N]
+    attitude_force_C: tuple | None = None
 
     def check(self) -> str:
         """Why these inputs are unusable ('' if usable)."""
         vals = [self.t, *self.r_C, *self.v_C, self.phi, self.phi_dot, self.l0, self.l0_dot, self.tension_P]
-        if self.line_force_C is not None:
-            vals += list(self.line_force_C)
-        if len(self.r_C) != 2 or len(self.v_C) != 2 or (self.line_force_C is not None and len(self.line_force_C) != 2):
-            return "r_C, v_C and line_force_C need 2 values (x, z)"
+        for f in (self.line_force_C, self.attitude_force_C):
+            if f is not None:
+                vals += list(f)
+        if len(self.r_C) != 2 or len(self.v_C) != 2 or any(
+                f is not None and len(f) != 2 for f in (self.line_force_C, self.attitude_force_C)):
+            return "r_C, v_C, line_force_C and attitude_force_C need 2 values (x, z)"
         if not all(math.isfinite(v) for v in vals):
             return f"non-finite input at t={self.t}"
         if self.l0 <= 0 or self.l0_dot < 0:

@@ -49,9 +49,12 @@ def translation_force(inp, ref: Reference, mass: float, k_p: float, k_d: float) 
 
 def line_direction_angle(inp, min_force: float) -> float:
     """Attitude that puts x_B along the line at C: the direction opposite to the line force; the chord
-    direction P -> C when the line force is not measured or below min_force [rad]."""
-    if inp.line_force_C is not None:
-        fx, fz = inp.line_force_C
+    direction P -> C when the line force is not measured or below min_force [rad]. The force followed is
+    inp.attitude_force_C when given (an estimator's smoothed estimate), else inp.line_force_C."""
+    force = getattr(inp, "attitude_force_C", None)
+    force = inp.line_force_C if force is None else force
+    if force is not None:
+        fx, fz = force
         if math.hypot(fx, fz) >= min_force:
             return math.atan2(fz, -fx)  # b(phi) = -f/|f| = (cos phi, -sin phi)
     x, z = inp.r_C
