@@ -151,3 +151,9 @@ def test_the_truth_campaign_file_parses_and_its_runs_are_approach_specs(tmp_path
     r = subprocess.run([str(Path(sys.executable).with_name("tsr-campaign")), str(path), "--out", str(tmp_path / "o")],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "approach_campaign" in r.stderr, r.stderr
+
+
+def test_the_ros_runner_refuses_an_own_guidance_approach():
+    from tsr_sil import sil
+    with pytest.raises(sil.UsageError, match="only the chapter approach"):
+        sil.run(RunSpec(approach="tether-aware"))

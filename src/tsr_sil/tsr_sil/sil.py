@@ -183,6 +183,9 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
     if isinstance(spec, argparse.Namespace):
         spec, options = validate(spec)
     options = options or RunnerOptions()
+    if spec.approach != "chapter":  # the controller node decides with the chapter's tracking law only
+        raise UsageError(f"approach {spec.approach}: the ROS graph runs only the chapter approach (the controller "
+                         "node); fly it with tsr_sil.fly (the core loop)")
     bag = Path(options.bag) if options.bag else None
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     quiet = options.quiet
