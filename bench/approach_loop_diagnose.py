@@ -30,6 +30,9 @@ def main(argv=None) -> int:
     p.add_argument("--attitude-tau", type=float, default=5.0, help="EstimatedApproach attitude_tau_s")
     p.add_argument("--load-cell", action="store_true", help="the perfect load cell instead of the estimator")
     p.add_argument("--dump", default=None, help="save the per-period record (t, f_est, f_true, u) to this .npy")
+    p.add_argument("--k-c", type=float, default=None, help="reel outer-loop gain k_C (default: the approach's)")
+    p.add_argument("--no-plan-prior", dest="plan_prior", action="store_false",
+                   help="the estimator's force state is the whole line force (not its deviation from the plan)")
     p.add_argument("--gate", type=float, default=3.0, help="EstimatedApproach attitude_gate_sigma")
     a = p.parse_args(argv)
     changes = {k: float(v) for k, v in (s.split("=") for s in a.estimator)}
@@ -37,6 +40,12 @@ def main(argv=None) -> int:
     def factory(spec, trajectory, **_kw):
         from tsr_controller.approach.estimated import EstimatedApproach, estimator_config
         ctrl = approaches.NavigationApproach(spec, trajectory, a.approach, load_cell=False)
+        if a.k_c is not None:  # the reel's outer loop gain on the tension at C (tether-aware: 10)
+            import dataclasses
+            from tsr_controller.approach import controller as ctl
+            cfg0 = ctl.default_config(a.approach, a.tf)
+            cfg0 = dataclasses.replace(cfg0, reel=dataclasses.replace(cfg0.reel, k_C=a.k_c))
+            ctrl.approach = ctl.build(cfg0)
         if a.load_cell:  # the perfect load cell drives the controller (the reference row)
             ctrl.estimated = None
             ctrl.needs_load_cell = True
@@ -51,7 +60,8 @@ def main(argv=None) -> int:
         cfg = ctrl.approach.cfg
         ctrl.estimated = EstimatedApproach(ctrl.approach, estimator_config(cfg.params, cfg.control_period_s,
                                                                             **changes),
-                                            attitude_tau_s=a.attitude_tau, attitude_gate_sigma=a.gate)
+                                            attitude_tau_s=a.attitude_tau, attitude_gate_sigma=a.gate,
+                                            plan_prior=a.plan_prior)
         ctrl.needs_load_cell = True  # the truth comes in for this record only
         inner = ctrl.command
 
@@ -74,7 +84,7 @@ def main(argv=None) -> int:
     t, fe, ft, u = r[:, 0], r[:, 1:3], r[:, 3:5], r[:, 5:9]
     err = np.linalg.norm(fe - ft, axis=1)
     mag = np.linalg.norm(ft, axis=1)
-    out = {"estimator": changes, "attitude_tau_s": a.attitude_tau, "gate_sigma": a.gate, "beads": a.beads, "captured": s["captured"], "capture": s["capture"],
+    out = {"plan_prior": a.plan_prior, "k_C": a.k_c, "estimator": changes, "attitude_tau_s": a.attitude_tau, "gate_sigma": a.gate, "beads": a.beads, "captured": s["captured"], "capture": s["capture"],
            "fuel_per_thruster": s["fuel"], "peak_T_C_N": s["tether"]["peak_substep_tension_C_N"],
            "peak_T_P_N": s["tether"]["peak_substep_tension_P_N"], "slack_percent": s["slack_percent"],
            "force_error_p50_p90_max_N": [float(np.percentile(err, 50)), float(np.percentile(err, 90)), float(err.max())],

@@ -12,9 +12,18 @@ errors, misalignment and dropped commands show up in the estimated force, which 
 and hands the approach controller the estimate: C's filtered position and velocity, attitude and rate
 predicted over the readings' latency, l0, l0_dot, T_P, and line_force_C = the estimated force at C.
 
+Plan prior (on by default): the estimator's force state is the deviation of the line force from the one the
+guidance plans (the planned force is passed to it as if it were thrust, and added back to its output), so a
+planned change — the end of the tether-aware plan's early braking, 0.3 N to the floor in a few seconds — is
+known instead of learnt with the filter's ~1 s lag. Measured (docs/approach.md section 8): without it the lag
+makes the robot over-thrust, the tension-regulated reel pays out the extra line, the C end goes slack for 6 s
+and snaps (2.2-2.9 N); with it the peaks are 1.1-1.7 N on N = 20 and 40.
+
 Nothing here reads the plant: only the two readings pass in (tests/test_approach_loop.py checks it).
 """
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -22,6 +31,7 @@ from tsr_plant.model import Params
 
 from ..estimator import EstimatorConfig, LineForceEstimator
 from . import controller as ctl
+from . import laws
 from .inputs import ApproachInputs
 
 
@@ -80,12 +90,16 @@ class EstimatedApproach:
     needs_navigation = True
 
     def __init__(self, controller: ctl.ApproachController, config: EstimatorConfig | None = None,
-                 attitude_tau_s: float = 5.0, attitude_gate_sigma: float = 3.0):
+                 attitude_tau_s: float = 5.0, attitude_gate_sigma: float = 3.0, plan_prior: bool = True):
         self.controller = controller
         cfg = controller.cfg
         self.estimator = LineForceEstimator(config or estimator_config(cfg.params, cfg.control_period_s))
         # attitude_tau_s = 0 and attitude_gate_sigma = 0: the attitude follows the raw estimate
         self.attitude = AttitudeForce(cfg.control_period_s, attitude_tau_s, attitude_gate_sigma)
+        # plan_prior: the estimator's force state is the deviation from the line force the guidance plans (its
+        # planned changes, e.g. the end of the early braking, are then known, not learnt with the filter's lag)
+        self.plan_prior = plan_prior
+        self._t_prev: float | None = None
         self._last = np.zeros(4)  # the command issued over the previous period [l0_ddot, F_Bx, F_Bz, F_M]
         self.last_estimate = None  # tsr_controller.approach_inputs.ApproachInputs of the last period
 
@@ -98,7 +112,17 @@ class EstimatedApproach:
         return self.controller.saturated
 
     def command(self, t_ns: int, nav, deployer) -> np.ndarray:
-        est = self.estimator.step(t_ns * 1e-9, nav, deployer, self._last[1:4])
+        t = t_ns * 1e-9
+        thrust = self._last[1:4].copy()
+        if self.plan_prior and self._t_prev is not None and self.last_estimate is not None:
+            # the planned line force over the previous period, as if the robot's own thrust (body axes)
+            f_plan = self.controller.reference.at(self._t_prev + 0.5 * self.controller.cfg.control_period_s)
+            thrust[0:2] += laws.body_from_world(f_plan.line_force, self.last_estimate.phi)
+        est = self.estimator.step(t, nav, deployer, thrust)
+        if self.plan_prior:
+            f = est.force_C + self.controller.reference.at(t).line_force
+            est = dataclasses.replace(est, force_C=f)
+        self._t_prev = t
         self.last_estimate = est
         att = self.attitude.update(est.force_C, est.force_C_cov, est.r_C)
         u = np.asarray(self.controller.command(t_ns, approach_inputs(est, att)), dtype=float)
