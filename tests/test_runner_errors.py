@@ -23,9 +23,10 @@ def test_a_bag_under_proc_is_one_line_and_exit_2(bag, saved_plan):  # noqa: F811
 def test_a_quiet_childs_one_line_refusal_is_kept(env, saved_plan):  # noqa: F811
     res = subprocess.run([TSR_SIL, "--plan", str(saved_plan), "--processes", "--quiet", "--plant-param",
                           "substeps=0"], env=env, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 1, res.stderr
-    assert "plant_node" in res.stderr and "exit status 2" in res.stderr
-    assert "refused parameters: substeps=0" in res.stderr, res.stderr  # was: only "exit status 2"
+    # since the RunSpec checks plant values by the plant's own table (merge of the spec branch), tsr-sil refuses
+    # the value itself, in one line, before any child starts (the child's refusal path is no longer reached)
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.count("\n") == 1 and "substeps=0" in res.stderr and "Traceback" not in res.stderr, res.stderr
 
 
 def test_a_stop_signal_inside_an_extensions_import_ends_the_child_quietly(tmp_path):
@@ -49,12 +50,10 @@ def test_the_hold_fault_is_a_named_option_off_by_default():
     from tsr_sil import sil
 
     args = sil.build_parser().parse_args([])
-    sil.validate(args)
-    values = sil.plant_values(args, 100.0)
+    values = sil.plant_values(*sil.validate(args), 100.0)
     assert values["lockstep_timeout_s"] == sil.STALL_TIMEOUT_S and "lockstep_timeout_action" not in values
     args = sil.build_parser().parse_args(["--hold-command-after", "0.5"])
-    sil.validate(args)
-    values = sil.plant_values(args, 100.0)
+    values = sil.plant_values(*sil.validate(args), 100.0)
     assert values["lockstep_timeout_action"] == "hold" and values["lockstep_timeout_s"] == 0.5
     for bad in (["--hold-command-after", "0"], ["--capture-tolerance", "-1"], ["--capture-tolerance", "nan"]):
         with pytest.raises(sil.UsageError):
