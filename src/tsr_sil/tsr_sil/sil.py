@@ -185,6 +185,9 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
     if isinstance(spec, argparse.Namespace):
         spec, options = validate(spec)
     options = options or RunnerOptions()
+    if spec.approach != "chapter":  # the controller node decides with the chapter's tracking law only
+        raise UsageError(f"approach {spec.approach}: the ROS graph runs only the chapter approach (the controller "
+                         "node); fly it with tsr_sil.fly (the core loop)")
     bag = Path(options.bag) if options.bag else None
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     quiet = options.quiet
@@ -503,7 +506,14 @@ def main(argv=None) -> int:
             print(f"tsr-sil: {exc}", file=sys.stderr)
             return 2
         try:
-            summary = run(spec, options)
+            if spec.approach != "chapter":  # the ROS graph runs only the chapter's approach: the core loop
+                from .core_run import fly
+                if not args.quiet:
+                    print(f"tsr-sil: approach {spec.approach} flies the core loop (in-process, no ROS graph)",
+                          file=sys.stderr)
+                summary = fly(spec)
+            else:
+                summary = run(spec, options)
         except UsageError as exc:
             print(f"tsr-sil: {exc}", file=sys.stderr)
             return 2
