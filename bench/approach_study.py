@@ -3,13 +3,20 @@
   PYTHONPATH=... python bench/approach_study.py tradeoff   # free-flyer vs tether-aware, t_f x N
   PYTHONPATH=... python bench/approach_study.py robust     # strings and seeds not tuned on, t_f = 230 s
   PYTHONPATH=... python bench/approach_study.py dispersed [runs]  # chapter_dispersions-like draws, no faults
-Each line: the FlightSpec fields and the metrics of tsr_controller.approach.harness.fly."""
+  ... [--replan P] [--shard k/K]   # tether-aware with receding-horizon guidance every P s (receding.py);
+                                   # --shard: only every K-th flight from the k-th (parallel processes)
+Each line: the FlightSpec fields and the metrics of tsr_controller.approach.harness.fly (with --replan also
+replan_period_s, replans, replans_failed, replans_behind, replan_cpu_s_median / _max)."""
+import copy
 import json
+import statistics
 import sys
 
 import numpy as np
 
+from tsr_controller.approach import controller as ctl
 from tsr_controller.approach import harness as h
+from tsr_controller.approach import receding
 from tsr_plant.actuators import ActuatorConfig
 
 
@@ -43,12 +50,51 @@ def specs(which: str):
                        {"seed": 3}, {"noise": False}, {"load_cell": False}):
                 yield h.FlightSpec(approach=a, t_f=230.0, **kw)
     elif which == "dispersed":
-        yield from dispersed(int(sys.argv[2]) if len(sys.argv) > 2 else 30)
+        yield from dispersed(int(ARGS[1]) if len(ARGS) > 1 else 30)
+    elif which == "rh-nominal":  # the receding-horizon measurements of docs/approach.md: nominal N = 20/40
+        for n in (20, 40):
+            yield h.FlightSpec(approach="tether-aware", t_f=230.0, n_beads=n)
+    elif which == "rh-untuned":  # strings and seeds never flown while choosing the receding-horizon design
+        for kw in ({"n_beads": 10}, {"n_beads": 80}, {"seed": 11}, {"seed": 12}, {"mu_scale": 1.2}):
+            yield h.FlightSpec(approach="tether-aware", t_f=230.0, **kw)
+    elif which == "dispersed-other":  # 30 draws from another seed range (not the 60 of `dispersed`)
+        yield from dispersed(int(ARGS[1]) if len(ARGS) > 1 else 30, seed=7)
     else:
-        raise SystemExit(f"unknown study {which!r}: tradeoff | robust | dispersed")
+        raise SystemExit(f"unknown study {which!r}: tradeoff | robust | dispersed | rh-nominal | rh-untuned | "
+                         "dispersed-other")
+
+
+def _option(name: str, default: str) -> str:
+    if name in sys.argv:
+        i = sys.argv.index(name)
+        value = sys.argv[i + 1]
+        del sys.argv[i:i + 2]
+        return value
+    return default
+
+
+def fly_receding(spec, period_s: float, cache: dict) -> dict:
+    """One flight with receding-horizon guidance; the first plan (from the nominal start) is made once per t_f."""
+    cfg = ctl.default_config("tether-aware", spec.t_f)
+    if spec.t_f not in cache:
+        cache[spec.t_f] = receding.build(cfg, receding.RecedingConfig(replan_period_s=period_s))
+    c = copy.deepcopy(cache[spec.t_f])
+    out = h.fly(spec, cfg=cfg, controller=c)
+    st = c.reference.stats
+    cpu = st["cpu_s"] or [0.0]
+    out.update(replan_period_s=period_s, replans=st["replans"], replans_failed=st["failed"],
+               replans_behind=st["behind"], replan_cpu_s_median=statistics.median(cpu), replan_cpu_s_max=max(cpu))
+    return out
 
 
 if __name__ == "__main__":
-    for spec in specs(sys.argv[1] if len(sys.argv) > 1 else "tradeoff"):
-        out = h.fly(spec)
-        print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in out.items()}), flush=True)
+    replan = float(_option("--replan", "0"))
+    k, K = (int(v) for v in _option("--shard", "0/1").split("/"))
+    ARGS = sys.argv[1:]
+    cache = {}
+    for i, spec in enumerate(specs(ARGS[0] if ARGS else "tradeoff")):
+        if i % K != k:
+            continue
+        out = fly_receding(spec, replan, cache) if replan > 0 else h.fly(spec)
+        out["draw"] = i
+        print(json.dumps({k_: (round(v, 4) if isinstance(v, float) else v) for k_, v in out.items()}), flush=True)

@@ -49,7 +49,13 @@ def _grid(t_f: float, g: BrakeGuidanceConfig) -> np.ndarray:
     return np.concatenate([fine, np.linspace(t_fine, t_f, g.intervals - n_fine + 1)[1:]])
 
 
-def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConfig = BrakeGuidanceConfig()) -> dict:
+def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConfig = BrakeGuidanceConfig(),
+         initial=None, tension_start_N: float | None = None, force_bias_N=None) -> dict:
+    """The braking plan over [0, t_f] (t_f here: the horizon; the dynamics are time-invariant, so a replan from
+    time t0 is this plan shifted by t0). initial: an optional warm start, a callable grid_times -> (x 4xK,
+    F 2xK, T K) (default: the free-flyer transfer); tension_start_N: pins T at the start (clipped to its bounds);
+    force_bias_N: a constant world force (x, z) [N] on the robot besides F and the planned line pull (default 0)."""
+    bias = np.zeros(2) if force_bias_N is None else np.asarray(force_bias_N, float)
     tg = _grid(t_f, g)
     n = tg.size - 1
     opti = ca.Opti()
@@ -62,7 +68,7 @@ def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConf
         r, v = xk[:2], xk[2:]
         rn = ca.sqrt(ca.sumsqr(r))
         drift = ca.vertcat(2 * w * v[1], -2 * w * v[0] + 3 * w**2 * r[1])
-        return ca.vertcat(v, drift + (fk - tk * r / rn) / m_B), rn
+        return ca.vertcat(v, drift + (fk - tk * r / rn + bias) / m_B), rn
 
     fs, cost = [], 0
     for k in range(n + 1):
@@ -78,13 +84,23 @@ def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConf
         cost += h / 4 * (ca.sumsqr(F[:, k]) + ca.sumsqr(F[:, k + 1]))
         cost += 1e-2 * h * ((T[0, k + 1] - T[0, k]) / h) ** 2
     opti.subject_to(X[:, 0] == np.r_[r0, v0])
+    if tension_start_N is not None:
+        rn0 = float(np.hypot(*r0))
+        cap0 = g.tension_floor_N + (g.tension_brake_N - g.tension_floor_N) / (1 + (rn0 / g.brake_length_m) ** 4)
+        opti.subject_to(T[0, 0] == min(max(float(tension_start_N), g.tension_floor_N), cap0))
     opti.subject_to(X[:, n] == np.r_[r_f, 0.0, 0.0])
     opti.minimize(cost)
-    guess = MinEnergyTransfer(np.r_[r0, v0], np.r_[r_f, 0.0, 0.0], t_f, omega)
-    gs = [guess.sample(float(t)) for t in tg]
-    opti.set_initial(X, np.array([np.r_[a[0], a[1]] for a in gs]).T)
-    opti.set_initial(F, np.clip(np.array([m_B * a[2] for a in gs]).T, -g.thrust_max_N / 2, g.thrust_max_N / 2))
-    opti.set_initial(T, g.tension_floor_N)
+    if initial is None:
+        guess = MinEnergyTransfer(np.r_[r0, v0], np.r_[r_f, 0.0, 0.0], t_f, omega)
+        gs = [guess.sample(float(t)) for t in tg]
+        opti.set_initial(X, np.array([np.r_[a[0], a[1]] for a in gs]).T)
+        opti.set_initial(F, np.clip(np.array([m_B * a[2] for a in gs]).T, -g.thrust_max_N / 2, g.thrust_max_N / 2))
+        opti.set_initial(T, g.tension_floor_N)
+    else:
+        x_i, f_i, t_i = initial(tg)
+        opti.set_initial(X, x_i)
+        opti.set_initial(F, f_i)
+        opti.set_initial(T, np.reshape(t_i, (1, -1)))
     opti.solver("ipopt", {"print_time": False}, {"max_iter": g.max_iter, "print_level": 0, "sb": "yes",
                                                   "tol": 1e-8, "acceptable_tol": 1e-6})
     t0 = time.perf_counter()
