@@ -3,8 +3,9 @@
   PYTHONPATH=... python bench/approach_study.py tradeoff   # free-flyer vs tether-aware, t_f x N
   PYTHONPATH=... python bench/approach_study.py robust     # strings and seeds not tuned on, t_f = 230 s
   PYTHONPATH=... python bench/approach_study.py dispersed [runs]  # chapter_dispersions-like draws, no faults
-  ... [--replan P] [--shard k/K]   # tether-aware with receding-horizon guidance every P s (receding.py);
-                                   # --shard: only every K-th flight from the k-th (parallel processes)
+  ... [--replan P] [--min-horizon s] [--behind-thrust N] [--shard k/K] [--draws i,j,...]
+      # tether-aware with receding-horizon guidance every P s (receding.RecedingConfig); --shard: only every
+      # K-th flight from the k-th (parallel processes); --draws: only these flight indices
 Each line: the FlightSpec fields and the metrics of tsr_controller.approach.harness.fly (with --replan also
 replan_period_s, replans, replans_failed, replans_behind, replan_cpu_s_median / _max)."""
 import copy
@@ -73,16 +74,16 @@ def _option(name: str, default: str) -> str:
     return default
 
 
-def fly_receding(spec, period_s: float, cache: dict) -> dict:
+def fly_receding(spec, period_s: float, cache: dict, **rh) -> dict:
     """One flight with receding-horizon guidance; the first plan (from the nominal start) is made once per t_f."""
     cfg = ctl.default_config("tether-aware", spec.t_f)
     if spec.t_f not in cache:
-        cache[spec.t_f] = receding.build(cfg, receding.RecedingConfig(replan_period_s=period_s))
+        cache[spec.t_f] = receding.build(cfg, receding.RecedingConfig(replan_period_s=period_s, **rh))
     c = copy.deepcopy(cache[spec.t_f])
     out = h.fly(spec, cfg=cfg, controller=c)
     st = c.reference.stats
     cpu = st["cpu_s"] or [0.0]
-    out.update(replan_period_s=period_s, replans=st["replans"], replans_failed=st["failed"],
+    out.update(replan_period_s=period_s, **rh, replans=st["replans"], replans_failed=st["failed"],
                replans_behind=st["behind"], replan_cpu_s_median=statistics.median(cpu), replan_cpu_s_max=max(cpu))
     return out
 
@@ -90,11 +91,18 @@ def fly_receding(spec, period_s: float, cache: dict) -> dict:
 if __name__ == "__main__":
     replan = float(_option("--replan", "0"))
     k, K = (int(v) for v in _option("--shard", "0/1").split("/"))
+    rh = {}
+    if "--min-horizon" in sys.argv:
+        rh["min_horizon_s"] = float(_option("--min-horizon", "20"))
+    if "--behind-thrust" in sys.argv:
+        rh["behind_thrust_max_N"] = float(_option("--behind-thrust", "0.18"))
+    draws = _option("--draws", "")
+    draws = {int(v) for v in draws.split(",")} if draws else None
     ARGS = sys.argv[1:]
     cache = {}
     for i, spec in enumerate(specs(ARGS[0] if ARGS else "tradeoff")):
-        if i % K != k:
+        if i % K != k or (draws is not None and i not in draws):
             continue
-        out = fly_receding(spec, replan, cache) if replan > 0 else h.fly(spec)
+        out = fly_receding(spec, replan, cache, **rh) if replan > 0 else h.fly(spec)
         out["draw"] = i
         print(json.dumps({k_: (round(v, 4) if isinstance(v, float) else v) for k_, v in out.items()}), flush=True)

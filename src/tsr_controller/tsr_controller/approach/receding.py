@@ -31,7 +31,7 @@ APPROACH = "tether-aware-rh"  # the name under which the lead registers factory(
 @dataclasses.dataclass(frozen=True)
 class RecedingConfig:
     replan_period_s: float = 20.0  # simulated time between replans [s]; 0 = off (the plan-once approach)
-    min_horizon_s: float = 20.0  # no replan when t_f - t is shorter [s]
+    min_horizon_s: float = 60.0  # no replan when t_f - t is shorter [s] (20 s measured worse: docs/approach.md)
     behind_thrust_max_N: float = 0.18  # |F| bound when the configured one is infeasible: the plant's 0.2 N
     #                                    minus a fixed 0.02 N feedback margin (a disc: within 0.2 per body axis)
     min_intervals: int = 40  # replan grid: the plan's intervals scaled with the horizon, at least this many
