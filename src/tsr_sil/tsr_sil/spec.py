@@ -312,9 +312,11 @@ class RunSpec:
         """The planner-node parameters: model, cost, fixed t_f, tension bound, replanning, overrides."""
         from tsr_msgs_py.params import check_values
 
-        values = {"model": self.plan_model, "cost": self.cost}
+        # the planner's wall-time limit (per solve and for starting a refinement) at its maximum: the plan a run
+        # flies must not depend on the machine's load; iteration and refinement counts bound the work
+        values = {"model": self.plan_model, "cost": self.cost, "max_wall_time_s": 600.0}
         if self.cost == "fuel":  # the fuel plan's refinement needs more than the energy plan's defaults
-            values.update(max_wall_time_s=120.0, max_refinements=20)
+            values.update(max_refinements=20)
         if self.min_tension_N is not None:
             values["min_tether_tension_N"] = float(self.min_tension_N)
         if self.tf_s is not None:
