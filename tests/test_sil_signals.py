@@ -27,10 +27,13 @@ def test_signal_finalizes_the_bag(tmp_path, saved_plan, sig):
                              "--rate", "20"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 60
     line = ""
-    while "t =" not in line and time.monotonic() < deadline:  # progress: the loop is running
+    flown = 0.0
+    while flown < 1.0 and time.monotonic() < deadline:  # progress: the loop has flown at least 1 s
         line = proc.stdout.readline()
         if not line and proc.poll() is not None:
             break
+        if "t =" in line:
+            flown = float(line.split("t =")[1].split("/")[0])
     proc.send_signal(sig)
     out = proc.communicate(timeout=60)[0]
     assert proc.returncode == 130, out
