@@ -231,7 +231,10 @@ def spin_node(make_node: Callable, program: str, refused: tuple[type[Exception],
     finally:
         _stop["phase"] = "stopping"
         if rclpy is not None:
-            rclpy.try_shutdown()
+            try:
+                rclpy.try_shutdown()
+            except RuntimeError:  # RCLError: rclpy's own signal handler shut the context down meanwhile
+                pass
         _restore(previous)
 
 

@@ -37,6 +37,13 @@
     sensor_bias: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     sensor_latency_periods: 0     # whole control periods
     sensor_seed: 0
+    # relative-navigation and deployer sensor (the tether-aware approach's inputs; seeded by sensor_seed)
+    nav_noise_std: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # x_C, z_C, vx_C, vz_C, phi, phi_dot (SI)
+    nav_bias: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    nav_latency_periods: 0
+    deployer_noise_std: [0.0, 0.0, 0.0]             # l0, l0_dot, tension_P (SI)
+    deployer_bias: [0.0, 0.0, 0.0]
+    deployer_latency_periods: 0
     # actuator errors, faults and command drops (tsr_plant.actuators, docs/campaign.md): nominal
     actuator_thrust_scale: [1.0, 1.0, 1.0]
     actuator_misalignment_rad: [0.0, 0.0]
