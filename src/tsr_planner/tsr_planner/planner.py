@@ -25,6 +25,7 @@ from .mesh import Mesh, control_switches, refine_mesh, relative_error_scale
 from .problem import PlannerConfig, _state, check_boundary_conditions, nlp_bounds, nlp_parameters
 from .solution import CollocationSolution, _trajectory, dense_trajectory, node_tensions
 from .transcription import INPUT_SCALE, STATE_SCALE, TENSION_SCALE, Transcription
+from .build_cache import BuildCache
 from .zoh_planner import ZohSolution, plan_zoh
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -45,34 +46,17 @@ _IPOPT_REASONS = {
 
 
 # ------------------------------------------------------------------------------------- solver cache
-class _SolverCache:
-    """LRU cache of built transcriptions, shared by all planners of the process (thread safe)."""
+class _SolverCache(BuildCache):
+    """The LGR transcriptions by (mesh, model, free t_f, solver settings, tension constraint, cost)."""
 
     def __init__(self, size=48):
-        self._items: collections.OrderedDict = collections.OrderedDict()
-        self._lock = threading.Lock()
-        self.size = size
-        self.hits = self.misses = 0
+        super().__init__(size)
 
     def get(self, mesh: Mesh, variant: str, free_tf: bool, solver_key: tuple, tension: bool = False,
             cost: tuple = ("energy",)) -> Transcription:
         key = (mesh, variant, free_tf, solver_key, bool(tension), tuple(cost))
-        with self._lock:
-            if key in self._items:
-                self._items.move_to_end(key)
-                self.hits += 1
-                return self._items[key]
-        tr = Transcription(mesh, variant, free_tf, solver_key, tension=bool(tension), cost=cost)  # outside the lock
-        with self._lock:
-            self.misses += 1
-            self._items[key] = tr
-            while len(self._items) > self.size:
-                self._items.popitem(last=False)
-        return tr
-
-    def clear(self):
-        with self._lock:
-            self._items.clear()
+        return self.get_or_build(key, lambda: Transcription(mesh, variant, free_tf, solver_key, tension=bool(tension),
+                                                            cost=cost))
 
 
 SOLVER_CACHE = _SolverCache()

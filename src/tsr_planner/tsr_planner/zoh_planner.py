@@ -8,9 +8,7 @@ multipliers carried over). Replan: the previous plan shifted to the new start on
 """
 from __future__ import annotations
 
-import collections
 import math
-import threading
 import time
 
 import numpy as np
@@ -18,6 +16,7 @@ import numpy as np
 from tsr_plant import model as tsr_model
 
 from . import models as planner_models
+from .build_cache import BuildCache
 from .guesses import initial_guess
 from .problem import PlannerConfig
 from .solution import _trajectory
@@ -82,32 +81,18 @@ def _partial_step(variant: str, substeps: int):
     return _rk4(planner_models.dynamics(variant), substeps)
 
 
-class _ZohCache:
-    """LRU cache of built ZOH NLPs (thread safe), keyed by (N, model, substeps, cost, solver key)."""
+class _ZohCache(BuildCache):
+    """The built ZOH NLPs by (N, model, substeps, cost, solver key, compiled, fine periods and substeps)."""
 
     def __init__(self, size=16):
-        self._items: collections.OrderedDict = collections.OrderedDict()
-        self._lock = threading.Lock()
-        self.size = size
+        super().__init__(size)
 
     def get(self, n: int, cfg: PlannerConfig, cost: str) -> ZohTranscription:
         key = (int(n), cfg.model, cfg.zoh_substeps, cost, cfg.solver_key()[:2], cfg.zoh_compile, cfg.zoh_fine_periods,
                cfg.zoh_fine_substeps)
-        with self._lock:
-            if key in self._items:
-                self._items.move_to_end(key)
-                return self._items[key]
-        tr = ZohTranscription(n, cfg.model, cfg.zoh_substeps, cost, cfg.solver_key(), compiled=cfg.zoh_compile,
-                              fine_periods=cfg.zoh_fine_periods, fine_substeps=cfg.zoh_fine_substeps)
-        with self._lock:
-            self._items[key] = tr
-            while len(self._items) > self.size:
-                self._items.popitem(last=False)
-        return tr
-
-    def clear(self):
-        with self._lock:
-            self._items.clear()
+        return self.get_or_build(key, lambda: ZohTranscription(
+            n, cfg.model, cfg.zoh_substeps, cost, cfg.solver_key(), compiled=cfg.zoh_compile,
+            fine_periods=cfg.zoh_fine_periods, fine_substeps=cfg.zoh_fine_substeps))
 
 
 ZOH_CACHE = _ZohCache()
