@@ -248,10 +248,13 @@ class Replanner:
         return trig.target_ns, Trajectory.from_msg(tail.to_msg())
 
 
-def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner | None = None) -> LoopResult:
+def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner | None = None,
+        observer=None) -> LoopResult:
     """One closed-loop run on `trajectory` (wire form). Never raises for a run that goes wrong inside the
     loop: divergence of the integrator or an invalid state ends the run with status 'diverged'. With a
-    `replanner` (its base plan should be `trajectory`) the versions it makes apply from their targets."""
+    `replanner` (its base plan should be `trajectory`) the versions it makes apply from their targets.
+    `observer(plant)`, optional, is called at every state (t_0 and after each period; it may read the plant's
+    truth, beads included, for figures and metrics; it must not change it)."""
     from tsr_controller.tracking import TrajectoryVersions
 
     w0, c0 = time.perf_counter(), time.process_time()
@@ -295,6 +298,8 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
         t = t_ns // ns + (t_ns % ns) * 1e-9  # tracking.stamp_time: the float the subscriber sees
         ts.append(t)
         xs.append(x_true)
+        if observer is not None:
+            observer(plant)
         if record_y:
             ys.append(y)
         if versions is not None:

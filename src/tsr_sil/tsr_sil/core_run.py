@@ -18,9 +18,9 @@ def trajectory_of(spec: RunSpec, cache_dir: Path | None | bool = True):
     return core_loop.plan(spec.plan_spec(), cache_dir)
 
 
-def fly(spec: RunSpec, trajectory=None, *, cache_dir: Path | None | bool = True) -> RunSummary:
+def fly(spec: RunSpec, trajectory=None, *, cache_dir: Path | None | bool = True, observer=None) -> RunSummary:
     """One run of `spec` on the core loop; `trajectory` (wire form) skips planning. With replanning the planner
-    is called synchronously at each due replan (core_loop.Replanner)."""
+    is called synchronously at each due replan (core_loop.Replanner). `observer(plant)`: see core_loop.fly."""
     if not isinstance(spec, RunSpec):
         raise TypeError(f"fly needs a RunSpec, got {type(spec).__name__}")
     replanner = None
@@ -31,7 +31,7 @@ def fly(spec: RunSpec, trajectory=None, *, cache_dir: Path | None | bool = True)
         trajectory = replanner.trajectory
     elif trajectory is None and approaches.uses_plan(spec.approach):
         trajectory = trajectory_of(spec, cache_dir)
-    res = core_loop.fly(spec.loop_config(), trajectory, record_y=False, replanner=replanner)
+    res = core_loop.fly(spec.loop_config(), trajectory, record_y=False, replanner=replanner, observer=observer)
     out = core_loop.summarize(res, trajectory, spec=spec)
     if replanner is not None:
         ok = [e for e in replanner.log if e["ok"]]

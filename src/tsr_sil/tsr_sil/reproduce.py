@@ -5,19 +5,28 @@ E1 (Fig. 5.3) plans on the rod and on the coupled model, each flown on the coupl
 E2 (Fig. 5.6) the coordinated closed loop from the chapter's deviations: tracking errors, settling.
 E3 (Figs. 5.4-5.5) fuel of the proposed method (coupled plan, coordinated control) against the
    traditional one (rod plan, separate loops), both from the deviations, and of the plans alone.
+
+--section approaches (or all): the chapter's method (coupled plan, coordinated control, as E2: the ROS graph)
+   against the tether-aware approach (its own guidance, line-force estimator, typical navigation noise: the core
+   loop, tsr_sil.fly) on the coupled plant and on beads (--beads N), both from the deviations, t_f = --tf:
+   C's error at t_f and at t_f + 20 s (the chapter's runs end at t_f: n/a), fuel to t_f, peak line tension
+   at C and P (beads: over every integrator substep; the straight plant reports no peak: n/a), captured.
 """
 from __future__ import annotations
 
 import argparse
 
-from tsr_msgs_py.cli_checks import OneLineParser  # errors: one stderr line, exit 2
+from tsr_msgs_py.cli_checks import OneLineParser, number  # errors: one stderr line, exit 2
 import json
 import math
 import sys
 from pathlib import Path
 
 from . import sil
+from .spec import SpecError
 
+SECTIONS = ("experiments", "approaches", "all")
+APPROACH_PLANTS = ("coupled", "beads")
 CHAPTER = {"e1_rod_plan_final_error_m": 174.0, "e1_coupled_plan_final_error_m": 3.34,
            "e3_fuel_reduction_percent": 40.0}
 
@@ -77,6 +86,79 @@ def _tether_row(r: dict) -> dict:
             "min_tension_C_N": r.get("min_tether_tension_N")}
 
 
+def approach_specs(tf_s: float, beads: int) -> dict:
+    """(approach, plant) -> the RunSpec the tether-aware rows fly (validated here: SpecError names the field)."""
+    from tsr_plant.navigation import TYPICAL_DEPLOYER_NOISE_STD, TYPICAL_NAV_NOISE_STD
+
+    from .spec import RunSpec
+
+    sensors = {"nav_noise_std": list(TYPICAL_NAV_NOISE_STD), "deployer_noise_std": list(TYPICAL_DEPLOYER_NOISE_STD)}
+    out = {}
+    for plant in APPROACH_PLANTS:
+        out[("tether-aware", plant)] = RunSpec(approach="tether-aware", plant_model=plant, deviation=True, tf_s=tf_s,
+                                               beads=beads if plant == "beads" else None, sensors=sensors)
+    return out
+
+
+def _approach_row(approach: str, plant: str, runner: str, s: dict) -> dict:
+    """One row of the comparison from a RunSummary: what exists, None (n/a) otherwise."""
+    cap = s.get("capture")  # an approach with its own guidance: the error at t_f and at the end (t_f + 20 s)
+    t = s.get("tether") or {}
+    if cap is not None:
+        err_tf, err_hold, fuel = cap["error_C_at_tf_m"], cap["error_C_end_m"], cap["fuel_to_tf_Ns"]
+    else:  # the chapter's run ends at t_f
+        err_tf, err_hold, fuel = s["final_error_C_m"], None, s["fuel"]["total"]
+    return {"approach": approach, "plant": plant, "runner": runner, "tf_s": s["tf_s"], "sim_time_s": s["sim_time_s"],
+            "status": s["status"], "error_C_tf_m": err_tf, "error_C_tf_plus_20_m": err_hold, "fuel_to_tf_Ns": fuel,
+            "peak_tension_C_N": t.get("peak_substep_tension_C_N"), "peak_tension_P_N": t.get("peak_substep_tension_P_N"),
+            "min_tension_C_N": s.get("min_tether_tension_N"), "max_bow_m": t.get("max_bow_m"),
+            "captured": bool(s["captured"])}
+
+
+def approach_comparison(out_dir: Path | None, progress, tf_s: float = 230.0, beads: int = 20) -> dict:
+    """The chapter's method (E2's run: coupled plan, coordinated, from the deviations, the ROS graph) and the
+    tether-aware approach (the core loop) on each of APPROACH_PLANTS; rows in that order."""
+    import tsr_sil
+
+    specs = approach_specs(tf_s, beads)  # bad values fail here, before any flight
+    rows, runs = [], {}
+    for plant in APPROACH_PLANTS:
+        name = f"chapter_{plant}"
+        bag = out_dir / f"{name}.mcap" if out_dir else None
+        extra = {"beads": beads} if plant == "beads" else {}
+        progress(f"{name}: chapter method (coupled plan, coordinated), t_f {tf_s:g} s, on the {plant} plant")
+        runs[name] = sil.run(_args(bag=bag, plant_model=plant, quiet=True, model="coupled", controller="coordinated",
+                                   deviation=True, tf=tf_s, **extra))
+        rows.append(_approach_row("chapter", plant, "ROS graph", runs[name]))
+        name = f"tether_aware_{plant}"
+        progress(f"{name}: tether-aware (estimator, typical navigation noise), t_f {tf_s:g} s + 20 s hold, on the "
+                 f"{plant} plant (core loop)")
+        runs[name] = tsr_sil.fly(specs[("tether-aware", plant)])
+        rows.append(_approach_row("tether-aware", plant, "core loop", runs[name]))
+    return {"tf_s": float(tf_s), "beads": int(beads), "rows": rows, "runs": runs}
+
+
+def _num(v, fmt: str) -> str:
+    return "n/a" if v is None or not (isinstance(v, (int, float)) and math.isfinite(v)) else format(v, fmt)
+
+
+def format_approach_table(c: dict) -> str:
+    """The comparison as a Markdown table (n/a: the run does not give that number)."""
+    head = ("approach", "plant", "runner", "err C t_f [m]", "err C t_f+20 s [m]", "fuel to t_f [N s]",
+            "peak T_C / T_P [N]", "min T_C [N]", "captured")
+    lines = [f"chapter method vs tether-aware, from the deviations, t_f = {c['tf_s']:g} s, beads N = {c['beads']}",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in c["rows"]:
+        plant = f"beads N={c['beads']}" if r["plant"] == "beads" else r["plant"]
+        peak = ("n/a" if r["peak_tension_C_N"] is None else
+                f"{_num(r['peak_tension_C_N'], '.2f')} / {_num(r['peak_tension_P_N'], '.2f')}")
+        cells = (r["approach"], plant, r["runner"], _num(r["error_C_tf_m"], ".3f"), _num(r["error_C_tf_plus_20_m"], ".3f"),
+                 _num(r["fuel_to_tf_Ns"], ".1f"), peak, _num(r["min_tension_C_N"], ".3f"),
+                 ("yes" if r["captured"] else "no") + ("" if r["status"] == "ok" else f" ({r['status']})"))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def format_table(r: dict) -> str:
     plant = r.get("plant_model", "coupled")
     rows = [
@@ -110,8 +192,22 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=None, help="directory for bags and results.json")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plant-model", default="coupled", choices=sil.PLANT_MODELS,
-                   help="plant for every experiment (beads: the truth plant, adds the tension-floor plan)")
+                   help="plant for every experiment E1-E3 (beads: the truth plant, adds the tension-floor plan)")
+    p.add_argument("--section", default="experiments", choices=SECTIONS,
+                   help="experiments: E1-E3 (default); approaches: the chapter's method vs the tether-aware approach "
+                        "on the coupled plant and on beads (4 flights; docs/approach.md section 11); all: both")
+    p.add_argument("--tf", type=number(float, 1.0, 5000.0), default=230.0, metavar="S",
+                   help="approaches: t_f of both methods [s] (default 230, the chapter's; the capture point is fixed, "
+                        "so a much shorter t_f is infeasible: at 180 s both planners refuse, in one line, exit 1)")
+    p.add_argument("--beads", type=number(int, 1, 200), default=20, metavar="N",
+                   help="approaches: beads of the truth plant (default 20)")
     args = p.parse_args(argv)
+    if args.section != "experiments":
+        try:
+            approach_specs(args.tf, args.beads)
+        except SpecError as exc:
+            print(f"tsr-reproduce: error: {exc}", file=sys.stderr)
+            return 2
     if args.out:
         try:
             args.out.mkdir(parents=True, exist_ok=True)
@@ -126,8 +222,11 @@ def main(argv=None) -> int:
         print(f"[tsr-reproduce] {msg}", file=sys.stderr, flush=True)
 
     try:
-        result = experiments(args.out, progress, args.plant_model)
-    except (RuntimeError, TimeoutError) as exc:  # a failed run (ChildDied is a RuntimeError)
+        result = {} if args.section == "approaches" else experiments(args.out, progress, args.plant_model)
+        if args.section != "experiments":
+            result["approaches"] = approach_comparison(args.out, progress, args.tf, args.beads)
+    except (RuntimeError, TimeoutError, ValueError) as exc:  # a failed run (ChildDied is a RuntimeError, an
+        # infeasible guidance OCP a GuidanceError)
         print(f"tsr-reproduce: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
@@ -136,9 +235,15 @@ def main(argv=None) -> int:
     if args.out:
         (args.out / "results.json").write_text(json.dumps(result, indent=2))
     if args.json:
-        print(json.dumps({k: v for k, v in result.items() if k != "runs"}))
+        out = {k: v for k, v in result.items() if k != "runs"}
+        if "approaches" in out:
+            out["approaches"] = {k: v for k, v in out["approaches"].items() if k != "runs"}
+        print(json.dumps(out))
     else:
-        print(format_table(result))
+        tables = [] if args.section == "approaches" else [format_table(result)]
+        if "approaches" in result:
+            tables.append(format_approach_table(result["approaches"]))
+        print("\n\n".join(tables))
     return 0
 
 
