@@ -37,7 +37,8 @@ def test_every_executable_resolves_like_ros2_run(package, executable):
 
 
 CLI_EXECUTABLES = [("tsr_msgs_py", "tsr_bag"), ("tsr_msgs_py", "tsr_report"), ("tsr_planner", "tsr_plan"), ("tsr_sil", "tsr_sil"),
-                   ("tsr_sil", "tsr_reproduce"), ("tsr_sil", "tsr_campaign")]
+                   ("tsr_sil", "tsr_reproduce"), ("tsr_sil", "tsr_campaign"),
+                   ("tsr_sil", "tsr_approach_figures")]
 
 NODE_EXECUTABLES = [("tsr_plant", "plant_node", "plant"), ("tsr_controller", "controller_node", "controller"),
                     ("tsr_msgs_py", "recorder_node", "tsr_bag_recorder"), ("tsr_planner", "planner_node", "planner"),

@@ -12,7 +12,8 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
-        ("lib/" + PACKAGE, ["scripts/tsr_sil", "scripts/tsr_reproduce", "scripts/tsr_campaign"]),
+        ("lib/" + PACKAGE, ["scripts/tsr_sil", "scripts/tsr_reproduce", "scripts/tsr_campaign",
+                                   "scripts/tsr_approach_figures"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -25,6 +26,7 @@ setup(
             "tsr-sil = tsr_sil.sil:main",
             "tsr-reproduce = tsr_sil.reproduce:main",
             "tsr-campaign = tsr_sil.campaign:main",
+            "tsr-approach-figures = tsr_sil.approach_figures:main",
         ],
     },
 )

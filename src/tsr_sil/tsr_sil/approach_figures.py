@@ -115,7 +115,7 @@ def shape_figure(rec: FlightRecord, summary: dict, path: Path, title: str) -> st
     t, r_c, _, _ = rec.arrays()
     times = sorted(rec.snapshots)
     norm = colors.Normalize(vmin=0.0, vmax=max(times) if times else 1.0)
-    cmap = plt.get_cmap("viridis")
+    cmap = colors.ListedColormap(plt.get_cmap("viridis")(np.linspace(0.0, 0.88, 256)))  # no pale yellow end
     fig, ax = plt.subplots(figsize=(8, 7))
     ax.plot(r_c[:, 0], r_c[:, 1], color="0.75", lw=1, zorder=1, label="C's path")
     for ts in times:
@@ -123,8 +123,11 @@ def shape_figure(rec: FlightRecord, summary: dict, path: Path, title: str) -> st
         c = cmap(norm(ts))
         ax.plot(pts[:, 0], pts[:, 1], "-", color=c, lw=1.6, marker=".", ms=3, zorder=3)
         ax.plot([pts[0, 0], pts[-1, 0]], [pts[0, 1], pts[-1, 1]], "--", color=c, lw=0.8, zorder=2)
-        if ts > 0 and len(times) <= 16:
-            ax.annotate(f"{ts:g} s", pts[-1], textcoords="offset points", xytext=(6, 2), fontsize=7, color=c)
+    for group in _label_groups(times, rec.snapshots, min_gap_m=60.0):
+        pts = rec.snapshots[group[0]]
+        text = f"{group[0]:g} s" if len(group) == 1 else f"{group[0]:g}-{group[-1]:g} s"
+        ax.annotate(text, pts[-1], textcoords="offset points", xytext=(-8, 4), ha="right", fontsize=8,
+                    color=cmap(norm(group[0])))
     cap = CAPTURE_POINT_XZ_M
     ax.plot(*cap, marker="*", ms=16, color="tab:red", ls="none", zorder=5, label=f"capture point ({cap[0]:g}, {cap[1]:g}) m")
     ax.plot(0, 0, marker="s", ms=7, color="k", ls="none", zorder=5, label="P (deployer)")
@@ -145,6 +148,20 @@ def shape_figure(rec: FlightRecord, summary: dict, path: Path, title: str) -> st
     return _save(fig, path)
 
 
+def _label_groups(times, snapshots, min_gap_m: float) -> list:
+    """Snapshot times grouped so that C's labels are >= min_gap_m apart (t = 0 unlabelled: C is at P)."""
+    groups = []
+    for ts in times:
+        if ts <= 0:
+            continue
+        c = snapshots[ts][-1]
+        if groups and np.hypot(*(c - snapshots[groups[-1][0]][-1])) < min_gap_m:
+            groups[-1].append(ts)
+        else:
+            groups.append([ts])
+    return groups
+
+
 def _fmt_m(v) -> str:
     return "n/a" if v is None else f"{v:.3f} m"
 
@@ -155,20 +172,22 @@ def tension_figure(flights: dict, path: Path, tf_s: float, beads: int) -> str:
     fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
     styles = {"tether-aware": dict(color="tab:blue", lw=1.0), "chapter": dict(color="tab:orange", lw=1.0)}
     for ax, end, idx in ((axes[0], "C", 2), (axes[1], "P", 3)):
-        for label, (summary, rec) in flights.items():
+        top = TENSION_LIMIT_N
+        for label, (summary, rec) in sorted(flights.items(), key=lambda kv: kv[0] != "chapter"):  # chapter below
             arr = rec.arrays()
             t, peak = arr[0][1:], arr[idx][1:]  # the state at t_0 ends no period
             tether = summary.get("tether") or {}
             run_peak = tether.get(f"peak_substep_tension_{end}_N")
             name = f"{label}: peak {run_peak:.2f} N" if run_peak is not None else label
             ax.plot(t, np.maximum(peak, TENSION_FLOOR_PLOT_N), label=name, **styles.get(label, {}))
+            top = max(top, float(np.nanmax(peak)) if peak.size else top)
         ax.axhline(TENSION_LIMIT_N, color="tab:red", ls="--", lw=1, label=f"{TENSION_LIMIT_N:g} N target")
         ax.axvline(tf_s, color="0.4", ls=":", lw=1, label=f"t_f = {tf_s:g} s")
         ax.set_yscale("log")
-        ax.set_ylim(TENSION_FLOOR_PLOT_N * 0.8, None)
+        ax.set_ylim(TENSION_FLOOR_PLOT_N * 0.8, top * 30)  # headroom for the legend
         ax.set_ylabel(f"tension at {end} [N]")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8, loc="upper left")
+        ax.legend(fontsize=8, loc="upper center", ncol=4, framealpha=0.9)
     axes[0].set_title(f"line tension, peak over the substeps of each 0.1 s period (beads N = {beads}, from the "
                       f"deviations)\nslack (0 N) drawn at {TENSION_FLOOR_PLOT_N:g} N", fontsize=10)
     axes[1].set_xlabel("time [s]")
