@@ -30,11 +30,11 @@ def test_approach_table_says_n_a_for_what_a_run_does_not_give():
     from tsr_sil.reproduce import format_approach_table
 
     table = format_approach_table({"tf_s": 230.0, "beads": 20, "rows": [
-        _row("chapter", "coupled", 0.001, None, True), _row("tether-aware", "beads", 0.2, 0.01, True, 1.5)]})
+        _row("chapter", "coupled", 6.9e-5, None, True), _row("tether-aware", "beads", 0.2, 0.01, True, 1.5)]})
     lines = table.splitlines()
     assert len(lines) == 5 and "t_f = 230 s" in lines[0]
     chapter, aware = lines[3].split(" | "), lines[4].split(" | ")
-    assert chapter[4] == "n/a" and chapter[6] == "n/a" and chapter[3] == "0.001"  # no hold, no peak on a straight plant
+    assert chapter[4] == "n/a" and chapter[6] == "n/a" and chapter[3] == "6.9e-05"  # no hold, no peak on a straight plant
     assert aware[4] == "0.010" and aware[6] == "1.50 / 1.50" and aware[1] == "beads N=20"
 
 

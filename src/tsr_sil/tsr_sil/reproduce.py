@@ -142,6 +142,11 @@ def _num(v, fmt: str) -> str:
     return "n/a" if v is None or not (isinstance(v, (int, float)) and math.isfinite(v)) else format(v, fmt)
 
 
+def _metres(v) -> str:
+    """An error of C: mm resolution, a smaller one in scientific notation (not '0.000')."""
+    return _num(v, ".1e") if v is not None and math.isfinite(v) and 0 < abs(v) < 1e-3 else _num(v, ".3f")
+
+
 def format_approach_table(c: dict) -> str:
     """The comparison as a Markdown table (n/a: the run does not give that number)."""
     head = ("approach", "plant", "runner", "err C t_f [m]", "err C t_f+20 s [m]", "fuel to t_f [N s]",
@@ -152,7 +157,7 @@ def format_approach_table(c: dict) -> str:
         plant = f"beads N={c['beads']}" if r["plant"] == "beads" else r["plant"]
         peak = ("n/a" if r["peak_tension_C_N"] is None else
                 f"{_num(r['peak_tension_C_N'], '.2f')} / {_num(r['peak_tension_P_N'], '.2f')}")
-        cells = (r["approach"], plant, r["runner"], _num(r["error_C_tf_m"], ".3f"), _num(r["error_C_tf_plus_20_m"], ".3f"),
+        cells = (r["approach"], plant, r["runner"], _metres(r["error_C_tf_m"]), _metres(r["error_C_tf_plus_20_m"]),
                  _num(r["fuel_to_tf_Ns"], ".1f"), peak, _num(r["min_tension_C_N"], ".3f"),
                  ("yes" if r["captured"] else "no") + ("" if r["status"] == "ok" else f" ({r['status']})"))
         lines.append("| " + " | ".join(cells) + " |")
