@@ -86,7 +86,7 @@ def _tether_row(r: dict) -> dict:
             "min_tension_C_N": r.get("min_tether_tension_N")}
 
 
-def approach_specs(tf_s: float, beads: int) -> dict:
+def approach_specs(tf_s: float, beads: int, seed: int = 0) -> dict:
     """(approach, plant) -> the RunSpec the tether-aware rows fly (validated here: SpecError names the field)."""
     from tsr_plant.navigation import TYPICAL_DEPLOYER_NOISE_STD, TYPICAL_NAV_NOISE_STD
 
@@ -96,7 +96,8 @@ def approach_specs(tf_s: float, beads: int) -> dict:
     out = {}
     for plant in APPROACH_PLANTS:
         out[("tether-aware", plant)] = RunSpec(approach="tether-aware", plant_model=plant, deviation=True, tf_s=tf_s,
-                                               beads=beads if plant == "beads" else None, sensors=sensors)
+                                               beads=beads if plant == "beads" else None, sensors=sensors,
+                                               sensor_seed=seed)
     return out
 
 
@@ -115,12 +116,12 @@ def _approach_row(approach: str, plant: str, runner: str, s: dict) -> dict:
             "captured": bool(s["captured"])}
 
 
-def approach_comparison(out_dir: Path | None, progress, tf_s: float = 230.0, beads: int = 20) -> dict:
+def approach_comparison(out_dir: Path | None, progress, tf_s: float = 230.0, beads: int = 20, seed: int = 0) -> dict:
     """The chapter's method (E2's run: coupled plan, coordinated, from the deviations, the ROS graph) and the
     tether-aware approach (the core loop) on each of APPROACH_PLANTS; rows in that order."""
     import tsr_sil
 
-    specs = approach_specs(tf_s, beads)  # bad values fail here, before any flight
+    specs = approach_specs(tf_s, beads, seed)  # bad values fail here, before any flight
     rows, runs = [], {}
     for plant in APPROACH_PLANTS:
         name = f"chapter_{plant}"
@@ -135,7 +136,7 @@ def approach_comparison(out_dir: Path | None, progress, tf_s: float = 230.0, bea
                  f"{plant} plant (core loop)")
         runs[name] = tsr_sil.fly(specs[("tether-aware", plant)])
         rows.append(_approach_row("tether-aware", plant, "core loop", runs[name]))
-    return {"tf_s": float(tf_s), "beads": int(beads), "rows": rows, "runs": runs}
+    return {"tf_s": float(tf_s), "beads": int(beads), "seed": int(seed), "rows": rows, "runs": runs}
 
 
 def _num(v, fmt: str) -> str:
@@ -151,7 +152,8 @@ def format_approach_table(c: dict) -> str:
     """The comparison as a Markdown table (n/a: the run does not give that number)."""
     head = ("approach", "plant", "runner", "err C t_f [m]", "err C t_f+20 s [m]", "fuel to t_f [N s]",
             "peak T_C / T_P [N]", "min T_C [N]", "captured")
-    lines = [f"chapter method vs tether-aware, from the deviations, t_f = {c['tf_s']:g} s, beads N = {c['beads']}",
+    lines = [f"chapter method vs tether-aware, from the deviations, t_f = {c['tf_s']:g} s, beads N = {c['beads']}, "
+             f"navigation noise seed {c.get('seed', 0)} (tether-aware; the chapter's sensor is ideal)",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in c["rows"]:
         plant = f"beads N={c['beads']}" if r["plant"] == "beads" else r["plant"]
@@ -206,10 +208,12 @@ def main(argv=None) -> int:
                         "so a much shorter t_f is infeasible: at 180 s both planners refuse, in one line, exit 1)")
     p.add_argument("--beads", type=number(int, 1, 200), default=20, metavar="N",
                    help="approaches: beads of the truth plant (default 20)")
+    p.add_argument("--seed", type=number(int, 0, 2**31 - 1), default=0, metavar="S",
+                   help="approaches: seed of the tether-aware runs' navigation and deployer noise (default 0)")
     args = p.parse_args(argv)
     if args.section != "experiments":
         try:
-            approach_specs(args.tf, args.beads)
+            approach_specs(args.tf, args.beads, args.seed)
         except SpecError as exc:
             print(f"tsr-reproduce: error: {exc}", file=sys.stderr)
             return 2
@@ -229,7 +233,7 @@ def main(argv=None) -> int:
     try:
         result = {} if args.section == "approaches" else experiments(args.out, progress, args.plant_model)
         if args.section != "experiments":
-            result["approaches"] = approach_comparison(args.out, progress, args.tf, args.beads)
+            result["approaches"] = approach_comparison(args.out, progress, args.tf, args.beads, args.seed)
     except (RuntimeError, TimeoutError, ValueError) as exc:  # a failed run (ChildDied is a RuntimeError, an
         # infeasible guidance OCP a GuidanceError)
         print(f"tsr-reproduce: {exc}", file=sys.stderr)
