@@ -234,8 +234,8 @@ def main(argv=None) -> int:
         result = {} if args.section == "approaches" else experiments(args.out, progress, args.plant_model)
         if args.section != "experiments":
             result["approaches"] = approach_comparison(args.out, progress, args.tf, args.beads, args.seed)
-    except (RuntimeError, TimeoutError, ValueError) as exc:  # a failed run (ChildDied is a RuntimeError, an
-        # infeasible guidance OCP a GuidanceError)
+    except (RuntimeError, TimeoutError) as exc:  # a failed run (ChildDied, a failed plan and an infeasible
+        # guidance OCP, GuidanceError, are RuntimeErrors)
         print(f"tsr-reproduce: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
