@@ -7,6 +7,14 @@ Modes (reported on /diagnostics):
   invalid_state  the state message is not valid   -> safe command, stamped with the message's time
   stale          no state for stale_timeout_s     -> safe command (stamped with the last state's time)
 The safe command is zero thrust and deploy acceleration `safe_deploy_accel` (0: constant deploy rate).
+
+Parameter `approach` (tether-aware, free-flyer): instead of the chapter's law on /tsr/trajectory the node runs
+that approach's own guidance (tsr_controller.approach.navigation, the object the core loop runs): each state is
+answered, in lockstep, from the navigation (/tsr/nav/odometry) and deployer (/tsr/deployer/state) readings the
+plant published for the same period (it waits for them; it never decides on a timeout). The estimate goes out
+on /tsr/estimator/odometry and /tsr/estimator/line_force. A reading that is not valid (NaN, wrong frame, from
+the future) is rejected: that period gets the safe command (zero), the problem goes to /diagnostics, and the
+estimator starts again from the next valid readings.
 """
 from __future__ import annotations
 
@@ -33,6 +41,8 @@ from tsr_planner import receding
 
 _MODE_TEXT = {"tracking": "tracking the trajectory",
               "holding_final": "trajectory ended: holding the final planned state"}
+_APPROACH_TEXT = {"tracking": "approach: flying its own guidance to t_f",
+                  "holding_final": "after t_f: holding the capture point"}
 STALE_CHECK_PERIOD_S = 0.5  # steady-clock period of the stale-state check [s]
 
 
@@ -66,6 +76,9 @@ class ControllerNode(Node):
         self.ignored_states = 0  # stamped at or before the last answered state: not answered, reported
         self.trajectories_received = 0
         self._init_versions()
+        self.nav_ctrl = None  # an own-guidance approach (parameter approach), else the chapter's tracker
+        if self._values["approach"] != "chapter":
+            self._init_approach()
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         proposed = dict(self._values)
@@ -75,6 +88,17 @@ class ControllerNode(Node):
         except (ValueError, model.ModelError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         replan_changed = replan_config(proposed) != replan_config(self._values)
+        from .approach.navigation import approach_values
+        if approach_values(proposed) != approach_values(self._values):
+            if (proposed["approach"] == "chapter") != (self._values["approach"] == "chapter") or self.commands:
+                return SetParametersResult(successful=False, reason="approach, approach_tf_s, control_period_s and "
+                                           "the physical parameters of an own-guidance approach are set when the "
+                                           "node starts (approach: --ros-args -p approach:=...)")
+            if self.nav_ctrl is not None:
+                try:
+                    self.nav_ctrl = self._make_approach(proposed)
+                except ValueError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
         self._values, self.law = proposed, law
         self.tracker = self._make_tracker(self.trajectory)
         if replan_changed:
@@ -120,6 +144,11 @@ class ControllerNode(Node):
         stamp = stamp_to_seconds(msg.header.stamp)
         if self.last_state_t is not None and stamp <= self.last_state_t:
             self._ignore_state(stamp)
+            return
+        if self.nav_ctrl is not None:
+            self.last_state_t = stamp
+            self.readings.states.append(msg)
+            self._answer_ready()
             return
         try:
             state = State.from_msg(msg)
@@ -171,8 +200,8 @@ class ControllerNode(Node):
         self.cmd_pub.publish(Command(max(t, 0.0), u).to_msg())
 
     def _check_stale(self) -> None:
-        if self._pending is not None:
-            return  # deliberately not answering: waiting for a replanned version
+        if self._pending is not None or (self.nav_ctrl is not None and self.readings.states):
+            return  # deliberately not answering: waiting for a replanned version, or for this period's readings
         if self._last_state_wall is None or self.mode in ("stale", "waiting", "starting"):
             return
         self._stale_ticks += 1
@@ -200,6 +229,9 @@ class ControllerNode(Node):
             values[f"saturated_steps_{name}"] = int(n)
         if self.last_problem:
             values["last_problem"] = self.last_problem
+        if self.nav_ctrl is not None:
+            values.update({"approach": self._values["approach"], "rejected_readings": self.nav_ctrl.rejected,
+                           "waiting_for": self.readings.waiting() or "nothing"})
         if self.versions is not None:
             c = self.versions.counts
             values.update({"replans_expected": c["expected"], "replans_applied": c["applied"],
@@ -308,6 +340,101 @@ class ControllerNode(Node):
         self.get_logger().warning(self.last_problem)
         self._diagnose(DIAG_WARN, self.last_problem, force=True)
         self._resume()
+
+    # --- an own-guidance approach (parameter approach): lockstep on the navigation and deployer readings
+    def _make_approach(self, values: dict):
+        from .approach import navigation
+        return navigation.from_values(values["approach"], values)
+
+    def _init_approach(self) -> None:
+        from geometry_msgs.msg import WrenchStamped
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import JointState
+
+        from .approach.navigation import ReadingQueue
+
+        self.nav_ctrl = self._make_approach(self._values)  # the guidance is planned here, before the flight
+        self.readings = ReadingQueue()
+        self.create_subscription(Odometry, topics.NAV_ODOMETRY, self._on_nav, topics.STATE_QOS)
+        self.create_subscription(JointState, topics.DEPLOYER_STATE, self._on_deployer, topics.STATE_QOS)
+        self.estimate_pub = self.create_publisher(Odometry, topics.ESTIMATE_ODOMETRY, topics.STATE_QOS)
+        self.force_pub = self.create_publisher(WrenchStamped, topics.LINE_FORCE_ESTIMATE, topics.STATE_QOS)
+        self.get_logger().info(f"approach {self._values['approach']}: own guidance to t_f = "
+                               f"{self._values['approach_tf_s']:g} s, lockstep on the navigation readings")
+
+    def _on_nav(self, msg) -> None:
+        from tsr_msgs_py.nav_views import Odometry
+        from tsr_plant.navigation import NavReading
+        try:
+            od = Odometry.from_msg(msg)  # its time only checked: the reading's time is its stamp in ns
+            entry = NavReading(stamp_to_nanoseconds(msg.header.stamp) * 1e-9, od.r_C, od.v_C, od.phi, od.phi_dot)
+        except (ValidationError, model.ModelError) as exc:
+            entry = f"navigation reading rejected: {exc}"
+        self.readings.nav.append(entry)
+        self._answer_ready()
+
+    def _on_deployer(self, msg) -> None:
+        from tsr_msgs_py.nav_views import DeployerState
+        from tsr_plant.navigation import DeployerReading
+        try:
+            d = DeployerState.from_msg(msg)
+            entry = DeployerReading(stamp_to_nanoseconds(msg.header.stamp) * 1e-9, d.l0, d.l0_dot, d.tension_P)
+        except (ValidationError, model.ModelError) as exc:
+            entry = f"deployer reading rejected: {exc}"
+        self.readings.deployer.append(entry)
+        self._answer_ready()
+
+    def _answer_ready(self) -> None:
+        """Answer every state whose period's readings are all here (the k-th of each stream, in order)."""
+        from .approach.navigation import check_reading_time
+
+        while self.readings.ready():
+            msg, nav, dep = self.readings.pop()
+            t_ns = stamp_to_nanoseconds(msg.header.stamp)
+            t = stamp_to_seconds(msg.header.stamp)
+            problems = [e for e in (nav, dep) if isinstance(e, str)]
+            if not problems:
+                period = self._values["control_period_s"]
+                problems = [p for p in (check_reading_time("navigation", nav.t_s, t_ns * 1e-9, period),
+                                        check_reading_time("deployer", dep.t_s, t_ns * 1e-9, period)) if p]
+            try:
+                if problems:
+                    raise ValidationError("; ".join(problems))
+                u = self.nav_ctrl.command(t_ns, nav, dep)
+            except (ValidationError, ArithmeticError, ValueError) as exc:  # ModelError is a ValueError
+                self._reject_period(t_ns, t, str(exc))
+                continue
+            except Exception as exc:  # never let one message take the node down
+                self.get_logger().error(f"unexpected error answering t={t:.3f} s: {exc!r}")
+                self._reject_period(t_ns, t, f"error: {exc!r}")
+                continue
+            mode = self.nav_ctrl.mode
+            if mode == "invalid_state":
+                self._set_mode(mode, DIAG_ERROR, f"approach inputs unusable at t={t:.3f} s: safe command")
+            else:
+                self._set_mode(mode, DIAG_OK, _APPROACH_TEXT.get(mode, mode))
+            self._publish(t, np.asarray(u, dtype=float))
+            self._publish_estimate(t)
+            self._diagnose(DIAG_OK if mode != "invalid_state" else DIAG_ERROR, self.mode)
+
+    def _reject_period(self, t_ns: int, t: float, problem: str) -> None:
+        self.last_problem = f"t={t:.3f} s: {problem}; safe command"
+        self.get_logger().warning(self.last_problem)
+        self._set_mode("invalid_state", DIAG_ERROR, self.last_problem)
+        self._diagnose(DIAG_ERROR, self.last_problem, force=True)
+        self._publish(t, np.asarray(self.nav_ctrl.reject(t_ns), dtype=float))
+
+    def _publish_estimate(self, t: float) -> None:
+        """The estimator's C, attitude and line force at C for this period (only while someone listens: the
+        decision does not depend on it)."""
+        est = self.nav_ctrl.estimate
+        if est is None:
+            return
+        from tsr_msgs_py.nav_views import LineForce, Odometry
+        if self.estimate_pub.get_subscription_count():
+            self.estimate_pub.publish(Odometry(t, est.r_C, est.v_C, est.phi, est.phi_dot).to_msg())
+        if self.force_pub.get_subscription_count():
+            self.force_pub.publish(LineForce(t, est.force_C).to_msg())
 
 
 def main(argv=None) -> int:

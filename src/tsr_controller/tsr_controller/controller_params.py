@@ -12,7 +12,14 @@ from tsr_plant.physical_params import PHYSICAL_PARAMS, model_params
 from .control_law import CONSTANT_GAINS, MODES, SCHEDULED_GAINS, SCHEDULES, Gains, TrackingController
 
 _S, _C = SCHEDULED_GAINS, CONSTANT_GAINS
+# the decision the node runs: the chapter's tracking law on /tsr/trajectory, or an approach with its own guidance
+# closed through the navigation and deployer readings (tsr_controller.approach.navigation)
+APPROACH_CHOICES = ("chapter", "tether-aware", "free-flyer")
 PARAMS = [
+    ParamSpec("approach", "chapter", "chapter (tracks /tsr/trajectory with the chapter's law) | tether-aware | "
+              "free-flyer (own guidance from /tsr/nav/odometry and /tsr/deployer/state, the line force estimated; "
+              "no trajectory needed)", choices=APPROACH_CHOICES),
+    ParamSpec("approach_tf_s", 230.0, "capture time t_f of the tether-aware / free-flyer guidance [s]", (1.0, 1e5)),
     ParamSpec("mode", "coordinated", "coordinated (decoupled attitude) or traditional (separate loops)",
               choices=MODES),
     ParamSpec("gain_schedule", "scheduled", "theta gains: scheduled with m* l, or constant", choices=SCHEDULES),

@@ -59,6 +59,12 @@ def _var3(cov, what: str) -> np.ndarray:
     return var
 
 
+def angle_received(phi: float) -> float:
+    """phi as a subscriber decodes it from the Odometry quaternion (to_msg, then from_msg): the ROS-free loop
+    passes the navigation reading's attitude through this, so that it reads what the controller node reads."""
+    return 2.0 * math.atan2(math.sin(phi / 2), math.cos(phi / 2))
+
+
 @dataclasses.dataclass(frozen=True)
 class Odometry:
     """C relative to P in the orbital frame at time t [s]: r_C [m], v_C [m/s], phi [rad], phi_dot [rad/s];
@@ -150,3 +156,42 @@ class LineForce:
         if _finite_vector([tq.x, tq.y, tq.z], 3, "line force torque").any():
             raise ValidationError("line force: torque must be 0 (a force at C)")
         return cls(stamp_to_seconds(msg.header.stamp), _planar(msg.wrench.force, "line force"))
+
+
+DEPLOYER_JOINT = "l0"
+
+
+@dataclasses.dataclass(frozen=True)
+class DeployerState:
+    """The deployer reading on /tsr/deployer/state (sensor_msgs/JointState, joint "l0"): position = paid-out
+    length l0 [m], velocity = its rate l0_dot [m/s], effort = the line tension at the reel tension_P [N]; the
+    stamp: the time it was sampled."""
+
+    t: float
+    l0: float
+    l0_dot: float
+    tension_P: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "t", _time(self.t, "deployer"))
+        v = _finite_vector([self.l0, self.l0_dot, self.tension_P], 3, "deployer l0, l0_dot, tension_P")
+        for name, value in zip(("l0", "l0_dot", "tension_P"), v):
+            object.__setattr__(self, name, float(value))
+
+    def to_msg(self):
+        from sensor_msgs.msg import JointState
+
+        msg = JointState()
+        msg.header.stamp = seconds_to_stamp(self.t)
+        msg.header.frame_id = FRAME_ID
+        msg.name = [DEPLOYER_JOINT]
+        msg.position, msg.velocity, msg.effort = [self.l0], [self.l0_dot], [self.tension_P]
+        return msg
+
+    @classmethod
+    def from_msg(cls, msg) -> "DeployerState":
+        if list(msg.name) != [DEPLOYER_JOINT]:
+            raise ValidationError(f"deployer: joints {list(msg.name)}, expected [{DEPLOYER_JOINT!r}]")
+        if not (len(msg.position) == len(msg.velocity) == len(msg.effort) == 1):
+            raise ValidationError("deployer: position, velocity and effort need one value each")
+        return cls(stamp_to_seconds(msg.header.stamp), msg.position[0], msg.velocity[0], msg.effort[0])

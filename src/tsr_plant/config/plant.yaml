@@ -28,6 +28,7 @@
     publish_visualization: true
     visualization_period_s: 0.0     # pose/marker every this many simulated s; 0 = every period
     diagnostics_period_s: 1.0
+    publish_navigation: true      # nav + deployer readings every period (false: only while subscribed)
     # lumped-mass tether (model_variant: beads), docs/truth_plant.md
     n_beads: 20                   # beads on the reference length
     tether_reference_length_m: 1414.2   # nominal segment = reference / (n_beads + 1)

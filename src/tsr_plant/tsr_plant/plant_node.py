@@ -19,11 +19,14 @@ from tsr_msgs_py.views import (DIAG_ERROR, DIAG_OK, DIAG_WARN, Command, State, V
 
 from . import actuators, model
 from .plant_core import Plant
-from .plant_params import PARAMS, config_from_values, sensor_config_from_values  # noqa: F401  (the table, ROS-free)
+from .navigation import NavSensor
+from .plant_params import (PARAMS, config_from_values, nav_sensor_config_from_values,  # noqa: F401  (ROS-free)
+                           sensor_config_from_values)
 from .sensors import Sensor
 
 # what may change while the plant runs (the watchdog reads the timeout at every tick)
-RUNTIME_PARAMS = ("publish_visualization", "visualization_period_s", "diagnostics_period_s", "lockstep_timeout_s")
+RUNTIME_PARAMS = ("publish_visualization", "visualization_period_s", "diagnostics_period_s", "lockstep_timeout_s",
+                  "publish_navigation")
 
 
 def _preload_type_support() -> None:
@@ -31,6 +34,7 @@ def _preload_type_support() -> None:
     ~0.5 s of imports that would otherwise run after the node has joined the graph."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
     from rcl_interfaces import msg as rcl_msg, srv as rcl_srv
     from rclpy.type_support import check_for_type_support
     from rosgraph_msgs.msg import Clock as ClockMsg
@@ -38,7 +42,7 @@ def _preload_type_support() -> None:
     from std_srvs.srv import Trigger
     from visualization_msgs.msg import Marker
 
-    for t in (DiagnosticArray, PoseStamped, ClockMsg, JointState, Trigger, Marker, rcl_msg.ParameterEvent,
+    for t in (DiagnosticArray, PoseStamped, Odometry, ClockMsg, JointState, Trigger, Marker, rcl_msg.ParameterEvent,
               rcl_srv.DescribeParameters, rcl_srv.GetParameters, rcl_srv.GetParameterTypes, rcl_srv.ListParameters,
               rcl_srv.SetParameters, rcl_srv.SetParametersAtomically):
         check_for_type_support(t)
@@ -56,6 +60,8 @@ class PlantNode(Node):
         self.plant = Plant(self.config)
         self.sensor = Sensor(sensor_config_from_values(self._values))
         self._ideal_sensor = self.sensor.config.ideal  # measurement = truth, bit for bit: skip the model
+        # navigation + deployer readings: sampled every period whoever listens (a seeded stream, as the core loop)
+        self.nav_sensor = NavSensor(nav_sensor_config_from_values(self._values))
         self.actuators = actuators.Actuators(actuators.config_from_values(self._values))  # errors, faults, drops
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         from diagnostic_msgs.msg import DiagnosticArray
@@ -69,6 +75,8 @@ class PlantNode(Node):
         self.state_pub = self.create_publisher(JointState, topics.STATE, topics.STATE_QOS)
         self.truth_pub = self.create_publisher(JointState, topics.TRUTH_STATE, topics.STATE_QOS)
         self.deployer_pub = self.create_publisher(JointState, topics.DEPLOYER_STATE, topics.STATE_QOS)
+        from nav_msgs.msg import Odometry
+        self.nav_pub = self.create_publisher(Odometry, topics.NAV_ODOMETRY, topics.STATE_QOS)
         self._JointState = JointState
         self.measured = self.plant.x.copy()  # last measurement published on /tsr/state
         self.applied_pub = self.create_publisher(JointState, topics.APPLIED_COMMAND, topics.COMMAND_QOS)
@@ -117,6 +125,7 @@ class PlantNode(Node):
             self.plant = Plant(self.config)
             self.sensor = Sensor(sensor_config_from_values(proposed))
             self._ideal_sensor = self.sensor.config.ideal
+            self.nav_sensor = NavSensor(nav_sensor_config_from_values(proposed))
             self.actuators = actuators.Actuators(actuators.config_from_values(proposed))
         return SetParametersResult(successful=True)
 
@@ -250,12 +259,12 @@ class PlantNode(Node):
         clock.clock = seconds_to_stamp(t)
         self.clock_pub.publish(clock)
         self.measured = plant.x if self._ideal_sensor else self.sensor.measure(plant.x)
+        # the readings of this period before its state: a lockstep controller answering the state has them
+        self._publish_readings()
         self.state_pub.publish(State(t, self.measured).to_msg())
-        # truth and deployer streams cost a publish each: only when someone listens (the recorder does)
+        # the truth stream costs a publish: only when someone listens (the recorder does)
         if self.truth_pub.get_subscription_count():
             self.truth_pub.publish(State(t, plant.x).to_msg())
-        if self.deployer_pub.get_subscription_count():
-            self._publish_deployer(t)
         if self._values["publish_visualization"]:
             vis_ns = int(round(self._values["visualization_period_s"] * 1e9))
             if vis_ns <= 0 or self._last_vis_ns < 0 or plant.t_ns - self._last_vis_ns >= vis_ns or plant.finished:
@@ -329,22 +338,19 @@ class PlantNode(Node):
                        max_strain=rep["max_strain"], tether_mass_kg=rep["tether_mass_kg"])
         return out
 
-    def _publish_deployer(self, t: float) -> None:
-        """The deployer's own measurement: joint l0, position = paid-out length, velocity = rate,
-        effort = line tension at the reel."""
-        plant = self.plant
-        msg = self._JointState()
-        msg.header.stamp = seconds_to_stamp(t)
-        msg.header.frame_id = "orbital"
-        msg.name = ["l0"]
-        if plant.beads is not None:
-            b = plant.beads
-            msg.position, msg.velocity, msg.effort = [b.paid_out_length], [b.l0_dot], [float(b.tension[0])]
-        else:
-            rep = plant.tether_state()  # straight tether: paid out = |PC|, tension just outside P
-            msg.position, msg.velocity, msg.effort = ([rep["paid_out_length_m"]], [rep["paid_out_rate_mps"]],
-                                                      [rep["tension_P_N"]])
-        self.deployer_pub.publish(msg)
+    def _publish_readings(self) -> None:
+        """The navigation reading (nav_msgs/Odometry) and the deployer's (sensor_msgs/JointState, joint l0:
+        paid-out length, rate, tension at the reel) of this period, each stamped with its sample time
+        (tsr_plant.navigation.NavSensor: noise, bias, latency, seeded by sensor_seed). Sampled every period;
+        published every period with publish_navigation, else only while someone subscribes."""
+        from tsr_msgs_py.nav_views import DeployerState, Odometry
+
+        nav, dep = self.nav_sensor.measure_plant(self.plant)
+        always = self._values["publish_navigation"]
+        if always or self.nav_pub.get_subscription_count():
+            self.nav_pub.publish(Odometry(nav.t_s, nav.r_C, nav.v_C, nav.phi, nav.phi_dot).to_msg())
+        if always or self.deployer_pub.get_subscription_count():
+            self.deployer_pub.publish(DeployerState(dep.t_s, dep.l0, dep.l0_dot, dep.tension_P).to_msg())
 
 
 def main(argv=None) -> int:

@@ -57,6 +57,9 @@ PARAMS = [
     ParamSpec("visualization_period_s", 0.0, "simulated time between pose/marker messages; 0 = every control period "
               "[s]", (0.0, 1e6)),
     ParamSpec("diagnostics_period_s", 1.0, "simulated time between periodic diagnostics [s]", (1e-3, 1e6)),
+    ParamSpec("publish_navigation", True, "publish the navigation and deployer readings (/tsr/nav/odometry, "
+              "/tsr/deployer/state) every period, before the state (what an own-guidance controller answers "
+              "from); false: only while someone subscribes (a chapter run's recorder)"),
 ]
 _T = TetherConfig()
 # lumped-mass tether (model_variant: beads); docs/truth_plant.md

@@ -62,54 +62,45 @@ def end_time_s(spec) -> float:
     return capture_time_s(spec) + HOLD_S
 
 
-def _approach_config(spec, approach: str):
-    """tsr_controller.approach configuration: t_f, the control period; the robot the controller believes in is
-    the nominal one with the spec's shared `params` (never plant_params: those are the truth only)."""
-    import dataclasses as dc
+def approach_values(spec) -> dict:
+    """The controller-node parameter values an own-guidance approach is built from (what tsr-sil gives the
+    controller node too): the spec's controller values on the table's defaults, its capture time approach_tf_s.
+    The robot the controller believes in is the one of these values (never the plant_params: the truth only)."""
+    from tsr_controller.controller_params import check, defaults
 
-    from tsr_controller.approach import controller as ctl
-    from tsr_plant.model import Params
-
-    run = getattr(spec, "spec", None) or spec
-    names = {f.name for f in dc.fields(Params)}
-    believed = {k: float(v) for k, v in dict(getattr(run, "params", {}) or {}).items() if k in names}
-    period = 1.0 / float(getattr(run, "rate_hz", 10.0))
-    return ctl.default_config(approach, capture_time_s(run), params=Params().replace(**believed),
-                              control_period_s=period)
+    run = getattr(spec, "spec", None) or spec  # a LoopConfig carries its RunSpec
+    values = defaults()
+    values.update(check({k: v for k, v in run.controller_values().items() if k != "use_sim_time"}))
+    values["approach_tf_s"] = capture_time_s(run)
+    return values
 
 
 class NavigationApproach:
     """A tsr_controller.approach controller in the core loop: `needs_navigation` (it receives
     core_loop.PeriodInputs: the navigation and deployer readings, its previous command); with the estimator
     (tether-aware, free-flyer) the line force at C is estimated; with `load_cell` it is a PERFECT load cell at
-    C (an idealization: needs_load_cell). Plans its own guidance: it does not use the chapter's trajectory."""
+    C (an idealization: needs_load_cell). Plans its own guidance: it does not use the chapter's trajectory.
+    The decision is tsr_controller.approach.navigation's, the object the controller node runs."""
 
     needs_navigation = True
     uses_plan = False
 
     def __init__(self, spec, trajectory, approach: str, load_cell: bool = False):
-        from tsr_controller.approach import controller as ctl
-        from tsr_controller.approach.estimated import EstimatedApproach
+        from tsr_controller.approach import navigation
 
-        self.approach = ctl.build(_approach_config(spec, approach))
-        self.estimated = None if load_cell else EstimatedApproach(self.approach)
+        self.controller = navigation.from_values(approach, approach_values(spec), load_cell)
+        self.approach = self.controller.approach
+        self.estimated = self.controller.estimated
         self.needs_load_cell = load_cell
         self.trajectory = None
         self.x_ref = None
 
     @property
     def mode(self) -> str:
-        return {"invalid_input": "invalid_state", "approach": "tracking", "capture": "holding_final"}.get(
-            self.approach.mode, self.approach.mode)
+        return self.controller.mode
 
     def command(self, t_ns: int, inputs) -> tuple:
-        if self.estimated is not None:
-            return tuple(self.estimated.command(t_ns, inputs.nav, inputs.deployer))
-        from tsr_controller.approach.inputs import ApproachInputs
-        nav, dep = inputs.nav, inputs.deployer
-        inp = ApproachInputs(t_ns * 1e-9, tuple(nav.r_C), tuple(nav.v_C), nav.phi, nav.phi_dot, dep.l0, dep.l0_dot,
-                             dep.tension_P, inputs.line_force_C)
-        return tuple(self.approach.command(t_ns, inp))
+        return self.controller.command(t_ns, inputs.nav, inputs.deployer, inputs.line_force_C)
 
 
 APPROACHES: dict[str, Callable] = {"chapter": ChapterApproach}
@@ -136,10 +127,17 @@ def uses_plan(name: str) -> bool:
     return getattr(APPROACHES.get(name), "uses_plan", True)
 
 
+def node_approach(name: str) -> str | None:
+    """The controller node's `approach` parameter that flies this approach in the ROS graph (tsr_sil.run), or
+    None: the core loop only (a perfect load cell at C reads the truth plant, which no node shares)."""
+    return getattr(APPROACHES.get(name), "node_approach", "chapter" if name == "chapter" else None)
+
+
 def _navigation_factory(approach: str, load_cell: bool = False):
     def factory(spec, trajectory, **_kwargs):
         return NavigationApproach(spec, trajectory, approach, load_cell)
     factory.uses_plan = False
+    factory.node_approach = None if load_cell else approach
     factory.__doc__ = f"{approach}{' with a perfect load cell at C' if load_cell else ' with the estimator'}"
     return factory
 

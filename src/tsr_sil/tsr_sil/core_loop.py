@@ -14,6 +14,8 @@ Lockstep order (what plant_node + controller_node do over /tsr/state and /tsr/co
   y_0 = sensor(x_0) published at t_0 = 0; then per period k: the controller answers y_k stamped t_k; the plant
   accepts it (or, dropped, holds the last one), applies the actuator model, saturates, integrates to t_k+1 and
   publishes y_k+1 = sensor(x_k+1); it stops after the step that reaches end_time_s (the trajectory's t_f).
+  An own-guidance approach (needs_navigation) also gets the navigation and deployer readings of period k (the
+  plant node publishes them before y_k), the attitude as decoded from the wire (nav_views.angle_received).
 With the same configuration and seeds the true-state stream is bit-identical to the ROS lockstep SIL
 (tests/test_core_loop.py). Planning is done once per distinct nominal configuration and cached: the
 planner never sees the dispersions (it plans from the scenario's nominal initial state, as on orbit).
@@ -276,6 +278,7 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
         nav_values = plant_defaults()
         nav_values.update(plant_params.check(cfg.plant))
         nav_sensor = NavSensor(plant_params.nav_sensor_config_from_values(nav_values))
+        from tsr_msgs_py.nav_views import angle_received  # the attitude as the controller node decodes it
         wants_load_cell = bool(getattr(ctrl, "needs_load_cell", False))
         previous = (0.0, 0.0, 0.0, 0.0)
     period_ns = plant.config.period_ns
@@ -310,6 +313,7 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
             u = command(t_ns, y)
         else:
             nav, dep = nav_sensor.measure_plant(plant)
+            nav = dataclasses.replace(nav, phi=angle_received(nav.phi))  # the wire form (nav_views.Odometry)
             u = command(t_ns, PeriodInputs(t_ns, tuple(y), nav, dep, previous,
                                            load_cell_C(plant) if wants_load_cell else None))
             u = previous = tuple(float(v) for v in u)

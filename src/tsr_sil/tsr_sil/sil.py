@@ -5,6 +5,8 @@ a SingleThreadedExecutor (the planner's service is a coroutine), the lockstep lo
 (about 3x faster here; the planner stays idle on the first one).
 `--processes`: each node is its own OS process started through its `ros2 run` executable, tied to
 this process's life; this process only calls services, watches the children, monitors and records.
+An own-guidance approach (--approach tether-aware, free-flyer): no planner node, no plan; the controller node
+runs the approach (its `approach` parameter) on the plant's navigation and deployer readings, to t_f + 20 s.
 Size: one file for the runner's one flow (start, plan, fly, summarize, close the bag), ~520 lines.
 """
 from __future__ import annotations
@@ -22,10 +24,12 @@ import numpy as np
 
 from .sil_args import (CONTROLLERS, GRAPH_CHECK_S, MODELS, PLANT_MODELS, UsageError,  # noqa: F401  (the CLI)
                        build_parser, parse_assignments, spec_from_args, options_from_args, validate)
+from . import approaches
 from .sil_children import ChildDied, Children, executable
 from .sil_monitor import IncompleteStreams, Monitor, json_safe, stream_report
 from .spec import RunnerOptions, RunSpec
-from .summary import PlantReport, RunSummary, build as build_summary, format_summary, reference_of  # noqa: F401
+from .summary import (PlantReport, RunSummary, build as build_summary, capture_check, format_summary,  # noqa: F401
+                      reference_of)
 
 # after the plant ended: spinning time without a new sample after which missing samples fail the run
 STREAM_IDLE_S = 30.0
@@ -51,12 +55,18 @@ def plant_values(spec: RunSpec, options: RunnerOptions, tf: float) -> dict:
         values["lockstep_timeout_s"] = max(STALL_TIMEOUT_S, float(spec.replanning.wait_s) + 5.0)
     if options.hold_command_after_s is not None:  # fault injection: step with the held command (load-dependent)
         values.update(lockstep_timeout_action="hold", lockstep_timeout_s=float(options.hold_command_after_s))
+    # the readings every period only when the controller answers from them (a chapter run: while recorded)
+    values["publish_navigation"] = not approaches.uses_plan(spec.approach)
     values.update(spec.plant_values())  # the user's --plant-param (e.g. lockstep_timeout_s) has the last word
     return values
 
 
 def controller_values(spec: RunSpec) -> dict:
-    return {**spec.controller_values(), "use_sim_time": True}
+    values = {**spec.controller_values(), "use_sim_time": True}
+    if spec.approach != "chapter":  # the controller node runs the approach (what the core loop builds it from)
+        values.update(approach=approaches.node_approach(spec.approach),
+                      approach_tf_s=approaches.capture_time_s(spec))
+    return values
 
 
 def planner_values(spec: RunSpec) -> dict:
@@ -164,7 +174,7 @@ def _ros_args(values: dict) -> list[str]:
 def start_processes(spec: RunSpec, options: RunnerOptions, children: Children) -> None:
     nodes = [("plant", "tsr_plant", "plant_node", plant_values(spec, options, 1e6)),
              ("controller", "tsr_controller", "controller_node", controller_values(spec))]
-    if spec.plan_file is None:
+    if spec.plan_file is None and approaches.uses_plan(spec.approach):
         nodes.append(("planner", "tsr_planner", "planner_node", planner_values(spec)))
     for name, pkg, exe, values in nodes:
         children.start(exe, [executable(pkg, exe), *_ros_args(values)], quiet=options.quiet)
@@ -185,9 +195,10 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
     if isinstance(spec, argparse.Namespace):
         spec, options = validate(spec)
     options = options or RunnerOptions()
-    if spec.approach != "chapter":  # the controller node decides with the chapter's tracking law only
-        raise UsageError(f"approach {spec.approach}: the ROS graph runs only the chapter approach (the controller "
-                         "node); fly it with tsr_sil.fly (the core loop)")
+    if approaches.node_approach(spec.approach) is None:
+        raise UsageError(f"approach {spec.approach}: reads a perfect load cell at C (the truth plant), which no "
+                         "node has: fly it with tsr_sil.fly (the core loop)")
+    own_guidance = not approaches.uses_plan(spec.approach)  # no chapter plan: the controller plans its guidance
     bag = Path(options.bag) if options.bag else None
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     quiet = options.quiet
@@ -244,7 +255,7 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
             nodes += [controller, plant]
             for n in (controller, plant):
                 executor.add_node(n)
-            if spec.plan_file is None:
+            if spec.plan_file is None and not own_guidance:
                 from tsr_planner.planner_node import PlannerNode
                 try:
                     planner = PlannerNode(parameter_overrides=_to_params(planner_values(spec)))
@@ -254,7 +265,9 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
                 executor.add_node(planner)
         # plan
         t0 = time.monotonic()
-        if spec.plan_file is not None:
+        if own_guidance:
+            _progress(f"approach {spec.approach}: the controller flies its own guidance (no chapter plan)", quiet)
+        elif spec.plan_file is not None:
             from tsr_msgs_py.views import Trajectory
             saved = Trajectory.load(spec.plan_file)
             pub = runner.create_publisher(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)
@@ -267,25 +280,31 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
             if not ok:
                 raise RuntimeError(f"planning failed: {message}")
             _progress(f"plan: {message}", quiet)
-        loop.until(lambda: mon.trajectory is not None, 30, "the trajectory")
-        if spec.plan_file is None:
+        if not own_guidance:
+            loop.until(lambda: mon.trajectory is not None, 30, "the trajectory")
+        if spec.plan_file is None and not own_guidance:
             # the runner re-serves the active plan (latched): a controller restarted after the planner
             # died still gets it
             pub = runner.create_publisher(JointTrajectory, topics.TRAJECTORY, topics.TRAJECTORY_QOS)
             pub.publish(mon.trajectory_msg)
-        tf = float(mon.trajectory.t[-1]) if spec.end_time_s is None else float(spec.end_time_s)
+        if spec.end_time_s is not None:
+            tf = float(spec.end_time_s)
+        else:
+            tf = approaches.end_time_s(spec) if own_guidance else float(mon.trajectory.t[-1])
         mon.end_time_s = tf
         plan_wall = time.monotonic() - t0
         # configure and start the plant
         if options.processes:
             set_remote_parameters(loop, runner, "/plant", {"end_time_s": tf})
             # the controller must hold the plan before the first state, or it answers t = 0 with the
-            # safe command (a race that made --processes runs differ)
-            loop.until(lambda: int(float(mon.diagnostics.get("tsr_controller", {}).get("trajectories_received", 0)))
-                       >= 1, 30, "the controller's trajectory")
+            # safe command (a race that made --processes runs differ); an approach plans its own at start-up
+            if not own_guidance:
+                loop.until(lambda: int(float(mon.diagnostics.get("tsr_controller", {}).get(
+                    "trajectories_received", 0))) >= 1, 30, "the controller's trajectory")
         else:
             plant.set_parameters(_to_params({"end_time_s": tf}))
-            loop.until(lambda: controller.trajectory is not None, 30, "the controller's trajectory")
+            if not own_guidance:
+                loop.until(lambda: controller.trajectory is not None, 30, "the controller's trajectory")
         loop.until(lambda: runner.count_publishers(topics.STATE) >= 1
                    and runner.count_publishers(topics.COMMAND) >= 1, 30, "plant and controller")
         recorded = list(recorder.recorded_topics) if recorder is not None else []
@@ -293,9 +312,11 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
         state_subs = 2 + recorded.count(topics.STATE)  # controller, monitor, recorder, live view
         command_subs = 1 + recorded.count(topics.COMMAND)  # plant, recorder, live view
         truth_subs = (mon.truth is not None) + recorded.count(topics.TRUTH_STATE)  # published on demand
+        reading_subs = {t: int(own_guidance) + recorded.count(t) for t in (topics.NAV_ODOMETRY, topics.DEPLOYER_STATE)}
         loop.until(lambda: runner.count_subscribers(topics.STATE) >= state_subs
                    and runner.count_subscribers(topics.COMMAND) >= command_subs
-                   and runner.count_subscribers(topics.TRUTH_STATE) >= truth_subs, 30, "subscribers")
+                   and runner.count_subscribers(topics.TRUTH_STATE) >= truth_subs
+                   and all(runner.count_subscribers(t) >= n for t, n in reading_subs.items()), 30, "subscribers")
         _progress(f"closed loop to t_f = {tf:.1f} s at {spec.rate_hz:g} Hz ({spec.plant_model} plant, "
                   f"{spec.controller} control)", quiet)
         if loop_executor is not None:
@@ -382,11 +403,15 @@ def summarize(spec: RunSpec, options: RunnerOptions, mon: Monitor, tf: float, wa
     ctrl_diag = mon.diagnostics.get("tsr_controller", {})
     final = mon.final_plant_values()
     traj = mon.trajectory
+    extra, tf_s = {}, float(traj.t[-1] + traj.start_time) if traj is not None else None
+    if not approaches.uses_plan(spec.approach):  # own guidance: the capture at its t_f, as tsr_sil.fly's summary
+        traj, tf_s = None, approaches.capture_time_s(spec)
+        t_, x_ = (states[:, 0], states[:, 1:]) if len(states) else ([], [])
+        extra["capture"] = capture_check(spec, t_, x_, tf_s, None, applied[:n, 1:])
     return build_summary(
         spec, runner="ros", t=states[:, 0] if len(states) else [], x=states[:, 1:] if len(states) else [],
         applied=applied[:n, 1:], reference=reference_of(mon.versions, traj), status="ok", reason="",
-        plant=PlantReport.of_status(final), plan_info=mon.plan_info,
-        tf_s=float(traj.t[-1] + traj.start_time) if traj is not None else None, wall_s=wall_s,
+        plant=PlantReport.of_status(final), plan_info=mon.plan_info, tf_s=tf_s, wall_s=wall_s,
         lockstep_timeouts=int(float(plant_diag.get("lockstep_timeouts", -1))),
         rejected_commands=int(float(plant_diag.get("rejected_commands", -1))),
         dropped_commands=int(float(final["dropped_commands"])) if "dropped_commands" in final else None,
@@ -394,7 +419,7 @@ def summarize(spec: RunSpec, options: RunnerOptions, mon: Monitor, tf: float, wa
                                     for name in model.INPUT_NAMES},
         stream=stream_report(mon, int(round(tf * 1e9 / mon.period_ns))),
         metrics_from="truth" if mon.truth is not None and len(mon.truth) else "state",
-        processes=bool(options.processes), bag=options.bag, diverged=mon.diverged or "")
+        processes=bool(options.processes), bag=options.bag, diverged=mon.diverged or "", **extra)
 
 
 def replan_summary(mon: Monitor, spec: RunSpec) -> dict:
@@ -506,7 +531,7 @@ def main(argv=None) -> int:
             print(f"tsr-sil: {exc}", file=sys.stderr)
             return 2
         try:
-            if spec.approach != "chapter":  # the ROS graph runs only the chapter's approach: the core loop
+            if approaches.node_approach(spec.approach) is None:  # a perfect load cell: the core loop only
                 from .core_run import fly
                 if not args.quiet:
                     print(f"tsr-sil: approach {spec.approach} flies the core loop (in-process, no ROS graph)",

@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"guidance and control: {', '.join(sorted(APPROACHES))} (docs/approach.md; tether-aware and "
                         "free-flyer close the loop through the line-force estimator, tether-aware-loadcell reads a "
                         "perfect load cell at C, an idealization). Not chapter: its own guidance to t_f = --tf "
-                        "(default 230 s) plus a 20 s capture hold, flown by the core loop (no ROS graph yet)")
+                        "(default 230 s) plus a 20 s capture hold, no chapter plan; tether-aware-loadcell flies the core loop only")
     g = p.add_argument_group("plan")
     g.add_argument("--plan", type=Path, default=None, help="use this saved plan (tsr-plan --out) instead of planning")
     g.add_argument("--tf", type=float, default=None, metavar="S",
@@ -253,7 +253,8 @@ def validate(args) -> tuple[RunSpec, RunnerOptions]:
     """Refuse bad options before any work starts (UsageError naming the option); the run's spec and options."""
     spec = spec_from_args(args)
     options = options_from_args(args)
-    if spec.approach != "chapter" and (options.processes or options.bag is not None):
-        raise UsageError(f"--approach {spec.approach}: the ROS graph (--processes, --bag) runs only the chapter "
-                         "approach; without them tsr-sil flies it on the core loop")
+    from .approaches import node_approach
+    if node_approach(spec.approach) is None and (options.processes or options.bag is not None):
+        raise UsageError(f"--approach {spec.approach}: reads a perfect load cell at C (the truth), so it flies the "
+                         "core loop only, not the ROS graph (--processes, --bag); without them tsr-sil flies it there")
     return spec, options

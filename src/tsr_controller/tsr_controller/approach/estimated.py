@@ -111,6 +111,13 @@ class EstimatedApproach:
     def saturated(self) -> int:
         return self.controller.saturated
 
+    def restart(self) -> None:
+        """After a period without usable readings (answered with the safe command, zero thrust): the filter
+        starts again from the next readings, as at the first period (it steps once per period, in order)."""
+        self.estimator = LineForceEstimator(self.estimator.config)
+        self._t_prev, self.last_estimate = None, None
+        self._last = np.zeros(4)
+
     def command(self, t_ns: int, nav, deployer) -> np.ndarray:
         t = t_ns * 1e-9
         thrust = self._last[1:4].copy()
