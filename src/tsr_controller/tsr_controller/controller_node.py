@@ -425,16 +425,14 @@ class ControllerNode(Node):
         self._publish(t, np.asarray(self.nav_ctrl.reject(t_ns), dtype=float))
 
     def _publish_estimate(self, t: float) -> None:
-        """The estimator's C, attitude and line force at C for this period (only while someone listens: the
-        decision does not depend on it)."""
+        """The estimator's C, attitude and line force at C for this period, every period (published only while
+        matched, a recorder would miss the first ones: the match comes after the first answers)."""
         est = self.nav_ctrl.estimate
         if est is None:
             return
         from tsr_msgs_py.nav_views import LineForce, Odometry
-        if self.estimate_pub.get_subscription_count():
-            self.estimate_pub.publish(Odometry(t, est.r_C, est.v_C, est.phi, est.phi_dot).to_msg())
-        if self.force_pub.get_subscription_count():
-            self.force_pub.publish(LineForce(t, est.force_C).to_msg())
+        self.estimate_pub.publish(Odometry(t, est.r_C, est.v_C, est.phi, est.phi_dot).to_msg())
+        self.force_pub.publish(LineForce(t, est.force_C).to_msg())
 
 
 def main(argv=None) -> int:

@@ -73,4 +73,6 @@ TOPIC_TYPES[ESTIMATE_ODOMETRY] = ("nav_msgs/msg/Odometry", STATE_QOS)
 TOPIC_TYPES[LINE_FORCE_ESTIMATE] = ("geometry_msgs/msg/WrenchStamped", STATE_QOS)
 # Topics stamped on the control grid t_k = k * period (one message per step): the recorder counts gaps,
 # duplicates and backward steps in their stamps (recorder_stats.grid_gaps).
-GRID_TOPICS = (STATE, COMMAND, APPLIED_COMMAND, CLOCK, TRUTH_STATE, DEPLOYER_STATE)
+# (Not the readings, /tsr/nav/odometry and /tsr/deployer/state: stamped at their sample time, they repeat the first
+# stamp while a sensor latency fills.)
+GRID_TOPICS = (STATE, COMMAND, APPLIED_COMMAND, CLOCK, TRUTH_STATE)

@@ -241,6 +241,9 @@ class RunSpec:
         if managed:
             raise SpecError("plant_params", f"{managed} are set by the spec's own fields (plant_model, rate_hz, "
                             "deviation, beads, seeds, end_time_s)")
+        set_by_approach = sorted({"approach", "approach_tf_s"} & set(self.controller_params))
+        if set_by_approach:
+            raise SpecError("controller_params", f"{set_by_approach} are set by --approach and --tf")
         for field in ("params", "controller_params", "planner_params"):  # one control period: rate_hz
             if "control_period_s" in getattr(self, field):
                 raise SpecError(field, "control_period_s is set by rate_hz (one period for plant and controller)")
