@@ -126,7 +126,7 @@ def test_approach_specs_refuse_what_they_do_not_use():
 
 @pytest.mark.parametrize("args,named", [
     (["--approach", "nope"], "--approach"),
-    (["--approach", "tether-aware", "--processes"], "--approach tether-aware"),
+    (["--approach", "tether-aware-loadcell", "--processes"], "--approach tether-aware-loadcell"),
     (["--approach", "tether-aware", "--replan-period", "10"], "--approach"),
 ])
 def test_tsr_sil_approach_refusals_are_one_line_exit_2(args, named):
@@ -153,7 +153,9 @@ def test_the_truth_campaign_file_parses_and_its_runs_are_approach_specs(tmp_path
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "approach_campaign" in r.stderr, r.stderr
 
 
-def test_the_ros_runner_refuses_an_own_guidance_approach():
+def test_the_ros_runner_refuses_the_load_cell_idealization():
+    """tether-aware and free-flyer fly the ROS graph (tests/test_ros_approach.py); the perfect load cell at C reads
+    the truth plant, which no node shares: the core loop only."""
     from tsr_sil import sil
-    with pytest.raises(sil.UsageError, match="only the chapter approach"):
-        sil.run(RunSpec(approach="tether-aware"))
+    with pytest.raises(sil.UsageError, match="load cell"):
+        sil.run(RunSpec(approach="tether-aware-loadcell"))
