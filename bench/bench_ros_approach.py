@@ -20,11 +20,13 @@ BIN = Path(sys.executable).parent
 
 def run(kind: str, argv: list[str]) -> dict:
     if kind == "core":
-        # the core loop's wall_s includes the guidance plan (built inside fly): timed apart, once more, before
+        # the core loop builds the controller (plans the guidance) inside fly: built before, handed in, so that
+        # its wall_s is the flight only, as the ROS runs' (their controller node plans before the first state)
         code = ("import json,sys,time; from tsr_sil import sil, core_run, approaches; "
                 "from tsr_sil.sil_args import validate; "
                 "spec,_ = validate(sil.build_parser().parse_args(sys.argv[1:])); "
-                "w=time.perf_counter(); approaches.make(spec.loop_config(), None); g=time.perf_counter()-w; "
+                "w=time.perf_counter(); ctrl=approaches.make(spec.loop_config(), None); g=time.perf_counter()-w; "
+                "approaches.make=lambda *a, **k: ctrl; "
                 "s = core_run.fly(spec); out={k: s[k] for k in ('wall_s', 'real_time_factor', 'final_error_C_m', "
                 "'steps', 'sim_time_s')}; out['guidance_wall_s']=g; print(json.dumps(out))")
         cmd = [sys.executable, "-c", code, *argv]
@@ -36,10 +38,8 @@ def run(kind: str, argv: list[str]) -> dict:
     if r.returncode not in (0, 3):
         raise SystemExit(f"{kind}: exit {r.returncode}: {r.stderr[-1500:]}")
     s = json.loads(r.stdout.strip().splitlines()[-1])
-    g = s.get("guidance_wall_s", 0.0)  # core only: subtracted, the ROS runs plan it before the flight's clock
-    sim = s["steps"] * 0.1 if s.get("sim_time_s") is None else s["sim_time_s"]
-    return {"kind": kind, "rtf": round(sim / (s["wall_s"] - g), 2), "wall_s": round(s["wall_s"], 2),
-            "guidance_wall_s": round(g, 2), "process_wall_s": round(total, 2),
+    return {"kind": kind, "rtf": round(s["real_time_factor"], 2), "wall_s": round(s["wall_s"], 2),
+            "guidance_wall_s": round(s.get("guidance_wall_s", 0.0), 2), "process_wall_s": round(total, 2),
             "final_error_C_m": s["final_error_C_m"], "steps": s["steps"]}
 
 
