@@ -240,3 +240,24 @@ def test_the_controller_approach_is_set_by_approach_not_by_a_controller_param():
                        timeout=120)
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and "--approach" in lines[0], r.stderr
+
+
+def test_a_chapter_node_keeps_its_runtime_parameters_and_refuses_to_become_an_approach(ros_context):
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from tsr_controller.controller_node import ControllerNode
+
+    ctrl = ControllerNode(context=ros_context, parameter_overrides=[Parameter("stale_timeout_s", value=3600.0)])
+    peer = rclpy.create_node("peer", context=ros_context)
+    cmds = []
+    pub = peer.create_publisher(JointState, topics.STATE, topics.STATE_QOS)
+    peer.create_subscription(JointState, topics.COMMAND, cmds.append, topics.COMMAND_QOS)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(ctrl)
+    ex.add_node(peer)
+    assert spin_until(ex, lambda: peer.count_subscribers(topics.STATE) >= 1 and peer.count_publishers(topics.COMMAND))
+    pub.publish(_state(0))
+    assert spin_until(ex, lambda: cmds) and ctrl.commands == 1 and ctrl.nav_ctrl is None
+    assert ctrl.set_parameters([Parameter("m_B", value=2.1)])[0].successful  # the chapter's law: as before
+    res = ctrl.set_parameters([Parameter("approach", value="tether-aware")])[0]
+    assert not res.successful and "approach" in res.reason

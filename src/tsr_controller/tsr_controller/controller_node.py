@@ -89,8 +89,9 @@ class ControllerNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         replan_changed = replan_config(proposed) != replan_config(self._values)
         from .approach.navigation import approach_values
-        if approach_values(proposed) != approach_values(self._values):
-            if (proposed["approach"] == "chapter") != (self._values["approach"] == "chapter") or self.commands:
+        switched = (proposed["approach"] == "chapter") != (self._values["approach"] == "chapter")
+        if switched or (self.nav_ctrl is not None and approach_values(proposed) != approach_values(self._values)):
+            if switched or self.commands:
                 return SetParametersResult(successful=False, reason="approach, approach_tf_s, control_period_s and "
                                            "the physical parameters of an own-guidance approach are set when the "
                                            "node starts (approach: --ros-args -p approach:=...)")
