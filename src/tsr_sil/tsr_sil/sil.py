@@ -196,8 +196,8 @@ def run(spec: RunSpec | argparse.Namespace, options: RunnerOptions | None = None
         spec, options = validate(spec)
     options = options or RunnerOptions()
     if approaches.node_approach(spec.approach) is None:
-        raise UsageError(f"approach {spec.approach}: reads a perfect load cell at C (the truth plant), which no "
-                         "node has: fly it with tsr_sil.fly (the core loop)")
+        raise UsageError(f"approach {spec.approach}: the core loop only (tsr_sil.fly): the controller node runs "
+                         "chapter, tether-aware and free-flyer; a perfect load cell at C reads the truth plant")
     own_guidance = not approaches.uses_plan(spec.approach)  # no chapter plan: the controller plans its guidance
     bag = Path(options.bag) if options.bag else None
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

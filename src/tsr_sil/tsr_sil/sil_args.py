@@ -255,6 +255,7 @@ def validate(args) -> tuple[RunSpec, RunnerOptions]:
     options = options_from_args(args)
     from .approaches import node_approach
     if node_approach(spec.approach) is None and (options.processes or options.bag is not None):
-        raise UsageError(f"--approach {spec.approach}: reads a perfect load cell at C (the truth), so it flies the "
-                         "core loop only, not the ROS graph (--processes, --bag); without them tsr-sil flies it there")
+        raise UsageError(f"--approach {spec.approach}: the core loop only, not the ROS graph (--processes, --bag): "
+                         "the controller node runs chapter, tether-aware and free-flyer; a perfect load cell at C "
+                         "reads the truth plant; without those options tsr-sil flies it on the core loop")
     return spec, options
