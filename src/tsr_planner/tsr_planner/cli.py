@@ -2,6 +2,9 @@
 
     tsr-plan --scenario chapter [--model coupled|chapter|rod] [--tf SECONDS | --free-tf] [--out FILE] [--json]
              [--min-tension N] [--cost energy|fuel] [--reference-settings]
+    tsr-plan --model chain [--chain-beads K] [--chain-ea N] [--chain-intervals N] [--tf S] [--min-tension N]
+             [--deviation] [--out FILE.npz]      (the lumped-mass chain OCP, chain_ocp.py, docs/chain_ocp.md;
+             --out: chain_ocp.save_npz arrays; energy cost, fixed t_f)
 
 stdout: one JSON object (status, reason, cost, tf, solve_time_s, iterations, mesh_intervals, error_estimate, model, ...);
         pretty-printed, or on one line with --json.
@@ -45,7 +48,12 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="tsr-plan", description="Minimum-fuel approach trajectory (LGR collocation, "
                 "IPOPT, hp mesh refinement) for the tethered space robot.")
     p.add_argument("--scenario", default="chapter", choices=["chapter"], help="scenario (section 5.3 of the chapter)")
-    p.add_argument("--model", default="coupled", choices=["coupled", "chapter", "rod"], help="model variant")
+    p.add_argument("--model", default="coupled", choices=["coupled", "chapter", "rod", "chain"],
+                   help="model variant; chain: robot + a K-bead lumped-mass string (chain_ocp.py)")
+    p.add_argument("--chain-beads", type=int, metavar="K", help="--model chain: beads K in [1, 10] (default 3)")
+    p.add_argument("--chain-ea", type=float, metavar="N", help="--model chain: planning EA [N] (default 200)")
+    p.add_argument("--chain-intervals", type=int, metavar="N", help="--model chain: collocation intervals "
+                   "(default 200)")
     tf = p.add_mutually_exclusive_group()
     tf.add_argument("--tf", type=float, metavar="SECONDS", help="fixed final time [s] (default: scenario default)")
     tf.add_argument("--free-tf", action="store_true", help="free final time with a time weight (--time-weight)")
@@ -167,6 +175,11 @@ def main(argv=None) -> int:
             _check_out(args.out)
     except UsageError as exc:
         return _fail(exc)
+    if args.model == "chain":
+        return _main_chain(args)
+    for flag in ("chain_beads", "chain_ea", "chain_intervals"):
+        if getattr(args, flag) is not None:
+            return _fail(f"--{flag.replace('_', '-')} needs --model chain")
     from tsr_plant import scenario
 
     from .ocp import Planner, PlannerConfig, PlannerConfigError, node_tensions
@@ -202,6 +215,41 @@ def main(argv=None) -> int:
                                              "ipopt_iterations")} for h in result.mesh_history]
     print(json.dumps(_clean(out), separators=(",", ":")) if args.json else json.dumps(_clean(out), indent=2))
     return 0 if result.ok else 1
+
+
+def _main_chain(args) -> int:
+    """--model chain: the lumped-mass chain OCP (chain_ocp.py). Options of the chapter planner that do not
+    apply are refused (exit 2) before anything is solved."""
+    for flag, bad in (("--free-tf", args.free_tf), ("--time-weight", args.time_weight is not None),
+                      ("--cost fuel", args.cost != "energy"), ("--transcription zoh", args.transcription != "lgr"),
+                      ("--tol", args.tol is not None), ("--reg", args.reg is not None),
+                      ("--reference-settings", args.reference_settings)):
+        if bad:
+            return _fail(f"{flag} is not supported with --model chain")
+    from . import chain_ocp
+    changes = {"beads": 3 if args.chain_beads is None else args.chain_beads}
+    if args.tf is not None:
+        changes["t_f"] = args.tf
+    if args.chain_ea is not None:
+        changes["EA_N"] = args.chain_ea
+    if args.chain_intervals is not None:
+        changes["intervals"] = args.chain_intervals
+    if args.min_tension is not None:
+        changes["tension_floor_N"] = args.min_tension
+    p = args.physical
+    changes.update(m_B=p.m_B, mu=p.mu, omega=p.omega)
+    try:
+        cfg = chain_ocp.from_scenario(**changes)
+    except chain_ocp.ChainOCPError as exc:
+        return _fail(f"bad settings: {exc}")
+    sol = chain_ocp.plan_from_scenario(cfg, deviation=args.deviation)
+    out = chain_ocp.summary(sol)
+    out["scenario"] = args.scenario
+    if sol["ok"] and args.out:
+        chain_ocp.save_npz(args.out, sol)
+        out["out"] = args.out
+    print(json.dumps(_clean(out), separators=(",", ":")) if args.json else json.dumps(_clean(out), indent=2))
+    return 0 if sol["ok"] else 1
 
 
 if __name__ == "__main__":
