@@ -19,7 +19,8 @@ Physics (orbital CW frame, SI; the truth plant tsr_plant.beads with few beads, d
   Reel: passive, l0'' the control within the plant's deploy limits, l0' >= 0.
   Robot: world thrust F, |F| <= thrust_max (a disc: any attitude keeps each body axis within it).
 Start: the scenario's start (a straight line at rest strain, moving with it); end: C at the capture point at rest.
-Cost: integral |F|^2 / 2 + reg integral l0''^2 (a small smoothing of the reel). Trapezoidal collocation, IPOPT.
+Cost: integral |F|^2 / 2 + reg integral l0''^2 (a small smoothing of the reel). Radau IIA (2-stage, L-stable)
+collocation (default) or trapezoidal, IPOPT.
 """
 from __future__ import annotations
 
@@ -50,6 +51,7 @@ class ChainConfig:
     intervals: int = 200
     fine_time_s: float = 60.0  # a third of the intervals on the first fine_time_s
     max_iter: int = 3000
+    transcription: str = "radau"  # radau (Radau IIA, 2 stages, L-stable) | trapezoid
     m_B: float = 2.0
     mu: float = 0.0045
     omega: float = 0.0011068  # replaced by the scenario's orbit rate in from_scenario()
@@ -69,6 +71,8 @@ class ChainConfig:
                 raise ChainOCPError(f"{name}={v!r} must be a number in [{lo:g}, {hi:g}]")
         if not self.deploy_accel_min < self.deploy_accel_max:
             raise ChainOCPError("deploy_accel_min must be < deploy_accel_max")
+        if self.transcription not in ("radau", "trapezoid"):
+            raise ChainOCPError(f"transcription={self.transcription!r} must be 'radau' or 'trapezoid'")
         if self.mu <= 0:
             raise ChainOCPError(f"mu={self.mu} must be > 0 (the chain needs line mass)")
         object.__setattr__(self, "beads", int(self.beads))
@@ -193,37 +197,67 @@ def _guess(cfg: ChainConfig, tg, x0, r_f):
 
 
 def solve(cfg: ChainConfig, x0, r_f, initial=None) -> dict:
-    """The chain plan; x0 from initial_state(). Returns t, x (n_x, N+1), u (3, N+1), xdot, tension (K+1, N+1),
-    cost, status, solve_s (CPU), iterations. Raises RuntimeError (ChainPlanError) when IPOPT fails."""
+    """The chain plan; x0 from initial_state(). Returns t, x (n_x, M), u (3, M), xdot, tension (K+1, M) at every
+    point where the transcription evaluates the dynamics (trapezoid: the grid; radau: the grid and the stage
+    points t_k + h/3; the controls are linear between grid points in both), grid_t, cost, energy, status, ok,
+    solve_s (CPU), iterations, config."""
     k = cfg.beads
     f = dynamics_function(cfg)
     tg = grid(cfg)
     n = tg.size - 1
     nx = state_size(k)
+    o = 4 * k
     opti = ca.Opti()
     X = opti.variable(nx, n + 1)
-    U = opti.variable(3, n + 1)
-    xd, tens = f.map(n + 1)(X, U)
     h = ca.DM(np.diff(tg)).T
-    opti.subject_to(X[:, 1:] == X[:, :-1] + ca.repmat(h, nx, 1) / 2 * (xd[:, :-1] + xd[:, 1:]))
-    opti.subject_to(X[:, 0] == x0)
-    o = 4 * k
-    opti.subject_to(X[o:o + 2, n] == np.asarray(r_f, float))
-    opti.subject_to(X[o + 2:o + 4, n] == 0)
-    opti.subject_to(ca.vec(tens[:, 1:]) >= cfg.tension_floor_N)
-    opti.subject_to(X[o + 5, :] >= 0)
+    hx = ca.repmat(h, nx, 1)
+    if cfg.transcription == "trapezoid":
+        U = opti.variable(3, n + 1)
+        xd, tens = f.map(n + 1)(X, U)
+        opti.subject_to(X[:, 1:] == X[:, :-1] + hx / 2 * (xd[:, :-1] + xd[:, 1:]))
+        f2 = ca.sum1(U[:2, :] ** 2)
+        energy = ca.sum2(h / 4 * (f2[:-1] + f2[1:]))
+        reg = cfg.deploy_reg * ca.sum2(h / 2 * (U[2, :-1] ** 2 + U[2, 1:] ** 2))
+        XA, UA, XDA, TA, t_all = X, U, xd, tens, tg
+        path = [(X, tens[:, 1:])]
+    else:  # Radau IIA, 2 stages (c = 1/3, 1): L-stable, the unresolved axial modes decay instead of ringing
+        # controls piecewise linear between the grid points (continuous, as the trapezoid's and the playback's)
+        XC = opti.variable(nx, n)
+        U = opti.variable(3, n + 1)
+        U1, U2 = (2 * U[:, :-1] + U[:, 1:]) / 3, U[:, 1:]
+        k1, t1 = f.map(n)(XC, U1)
+        k2, t2 = f.map(n)(X[:, 1:], U2)
+        opti.subject_to(XC == X[:, :-1] + hx * (5 / 12 * k1 - 1 / 12 * k2))
+        opti.subject_to(X[:, 1:] == X[:, :-1] + hx * (3 / 4 * k1 + 1 / 4 * k2))
+        e1, e2 = ca.sum1(U1[:2, :] ** 2), ca.sum1(U2[:2, :] ** 2)
+        energy = ca.sum2(h / 2 * (3 / 4 * e1 + 1 / 4 * e2))
+        reg = cfg.deploy_reg * ca.sum2(h * (3 / 4 * U1[2, :] ** 2 + 1 / 4 * U2[2, :] ** 2))
+        xd0, t0_ = f(X[:, 0], U[:, 0])
+        # dense order: t0, then per interval (stage, end)
+        XA = ca.horzcat(X[:, 0], ca.reshape(ca.vertcat(XC, X[:, 1:]), nx, 2 * n))
+        UA = ca.horzcat(U[:, 0], ca.reshape(ca.vertcat(U1, U2), 3, 2 * n))
+        XDA = ca.horzcat(xd0, ca.reshape(ca.vertcat(k1, k2), nx, 2 * n))
+        TA = ca.horzcat(t0_, ca.reshape(ca.vertcat(t1, t2), k + 1, 2 * n))
+        t_all = np.concatenate([[tg[0]], np.ravel(np.column_stack([tg[:-1] + np.diff(tg) / 3, tg[1:]]))])
+        path = [(XC, t1), (X[:, 1:], t2)]
+    for xs, ts in path:
+        opti.subject_to(ca.vec(ts) >= cfg.tension_floor_N)
+        opti.subject_to(xs[o + 5, :] >= 0)
+    # controls linear between grid points: their bounds (convex) at the grid points hold in between
     opti.subject_to(opti.bounded(cfg.deploy_accel_min, U[2, :], cfg.deploy_accel_max))
     opti.subject_to(ca.sum1(U[:2, :] ** 2) <= cfg.thrust_max_N**2)
-    f2 = ca.sum1(U[:2, :] ** 2)
-    energy = ca.sum2(h / 4 * (f2[:-1] + f2[1:]))
-    reg = cfg.deploy_reg * ca.sum2(h / 2 * (U[2, :-1] ** 2 + U[2, 1:] ** 2))
+    opti.subject_to(X[:, 0] == x0)
+    opti.subject_to(X[o:o + 2, n] == np.asarray(r_f, float))
+    opti.subject_to(X[o + 2:o + 4, n] == 0)
     opti.minimize(energy + reg)
-    if initial is None:
-        xg, fg, ag = _guess(cfg, tg, np.asarray(x0, float), np.asarray(r_f, float))
-    else:
-        xg, fg, ag = initial(tg)
+    guess = initial or (lambda tt: _guess(cfg, tt, np.asarray(x0, float), np.asarray(r_f, float)))
+    xg, fg, ag = guess(tg)
+    ug = np.vstack([fg, np.clip(ag, cfg.deploy_accel_min, cfg.deploy_accel_max)])
     opti.set_initial(X, xg)
-    opti.set_initial(U, np.vstack([fg, np.clip(ag, cfg.deploy_accel_min, cfg.deploy_accel_max)]))
+    opti.set_initial(U, ug)
+    if cfg.transcription == "radau":
+        opti.set_initial(XC, (2 * xg[:, :-1] + xg[:, 1:]) / 3)
+        opti.set_initial(U, ug)
     opti.solver("ipopt", {"print_time": False}, {"max_iter": cfg.max_iter, "print_level": 0, "sb": "yes",
                                                   "tol": 1e-8, "acceptable_tol": 1e-6})
     c0 = time.process_time()
@@ -234,11 +268,10 @@ def solve(cfg: ChainConfig, x0, r_f, initial=None) -> dict:
         sol, ok = opti.debug, False
     cpu = time.process_time() - c0
     stats = opti.stats()
-    out = {"t": tg, "x": np.array(sol.value(X)), "u": np.array(sol.value(U)), "xdot": np.array(sol.value(xd)),
-           "tension": np.array(sol.value(tens)), "energy": float(sol.value(energy)), "cost": float(sol.value(energy + reg)),
-           "status": stats.get("return_status", "?"), "ok": ok, "solve_s": cpu,
-           "iterations": int(stats.get("iter_count", -1)), "config": dataclasses.asdict(cfg)}
-    return out
+    return {"t": t_all, "x": np.array(sol.value(XA)), "u": np.array(sol.value(UA)), "xdot": np.array(sol.value(XDA)),
+            "tension": np.array(sol.value(TA)), "grid_t": tg, "energy": float(sol.value(energy)),
+            "cost": float(sol.value(energy + reg)), "status": stats.get("return_status", "?"), "ok": ok,
+            "solve_s": cpu, "iterations": int(stats.get("iter_count", -1)), "config": dataclasses.asdict(cfg)}
 
 
 def plan_from_scenario(cfg: ChainConfig, deviation: bool = False) -> dict:
@@ -254,7 +287,7 @@ def plan_from_scenario(cfg: ChainConfig, deviation: bool = False) -> dict:
 
 # --------------------------------------------------------------------------------------------- the plan as data
 class ChainPlan:
-    """Interpolation of a solved chain plan (piecewise-linear controls, the trapezoid's quadratic states)."""
+    """Interpolation of a solved chain plan: controls linear between the evaluation points, states cubic Hermite."""
 
     def __init__(self, sol: dict):
         self.sol = sol
@@ -269,9 +302,10 @@ class ChainPlan:
         return i, h, min(max((t - tt[i]) / h, 0.0), 1.0)
 
     def state(self, t: float) -> np.ndarray:
+        """Cubic Hermite through the states and rates at the evaluation points."""
         i, h, s = self._seg(t)
-        da, db = self.xd[:, i], self.xd[:, i + 1]
-        return self.x[:, i] + h * (s * da + s**2 / 2 * (db - da))
+        h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+        return h00 * self.x[:, i] + h10 * h * self.xd[:, i] + h01 * self.x[:, i + 1] + h11 * h * self.xd[:, i + 1]
 
     def control(self, t: float) -> np.ndarray:
         i, _, s = self._seg(t)
@@ -295,18 +329,24 @@ class ChainPlan:
 
 
 def reintegrate(sol: dict, rtol: float = 1e-9, atol: float = 1e-9) -> dict:
-    """Re-integrate the plan's controls (linear between grid points, as the trapezoid assumes) on the chain
-    model with an adaptive implicit integrator (scipy Radau) from the plan's start; the state at the grid."""
+    """Re-integrate the plan's controls (linear between the evaluation points) on the chain model with an adaptive
+    implicit integrator (scipy Radau, exact Jacobian) from the plan's start; the state at the evaluation points."""
     from scipy.integrate import solve_ivp
     cfg = ChainConfig(**sol["config"])
     f = dynamics_function(cfg)
     plan = ChainPlan(sol)
     tg = sol["t"]
 
+    xs, us = ca.SX.sym("x", f.size1_in(0)), ca.SX.sym("u", 3)
+    jac = ca.Function("chain_jacobian", [xs, us], [ca.jacobian(f(xs, us)[0], xs)])
+
     def rhs(t, x):
         return np.array(f(x, plan.control(t))[0]).ravel()
 
-    r = solve_ivp(rhs, (tg[0], tg[-1]), sol["x"][:, 0], method="Radau", t_eval=tg, rtol=rtol, atol=atol)
+    def jf(t, x):
+        return np.array(jac(x, plan.control(t)))
+
+    r = solve_ivp(rhs, (tg[0], tg[-1]), sol["x"][:, 0], method="Radau", t_eval=tg, rtol=rtol, atol=atol, jac=jf)
     tens = np.array([np.array(f(r.y[:, i], plan.control(tg[i]))[1]).ravel() for i in range(tg.size)]).T
     return {"t": r.t, "x": r.y, "tension": tens, "success": bool(r.success), "message": r.message}
 
