@@ -1,11 +1,12 @@
 """The chain planning model (tsr_planner.chain_ocp) against the truth plant (docs/chain_ocp.md).
 
-  plan  --beads 1,2,3,4,5 [--intervals 200]          solve per K, save build/chain_plans/K{K}.npz, JSON lines
+  plan  --beads 1,2,3,4,5 [--intervals 100]          solve per K, save build/chain_plans/K{K}.npz, JSON lines
   open  --beads 1,...    --strings 20,40             fly each plan OPEN LOOP on beads N (no noise, nominal start):
                                                      the plan's world thrust (body axes from the measured attitude),
                                                      the plan's l0''; attitude PD along the plan's last segment
-  closed --beads 3 --strings 20,40                   the chain plan as the reference of the tether-aware laws with
-                                                     the line-force estimator (as approaches.NavigationApproach)
+  closed --beads 3 --strings 20,40 [--robot-alone]   the chain plan as the reference of the tether-aware laws with
+                                                     the line-force estimator (as approaches.NavigationApproach),
+                                                     from the chapter's deviations, typical noise, seed 0, 230 s
 
 PYTHONPATH=src/tsr_plant:src/tsr_planner:src/tsr_controller:src/tsr_msgs_py:src/tsr_sil \
   /work/main/.venv/bin/python bench/chain_ocp_study.py open --beads 1,2,3,4,5 --strings 20,40 --out F.jsonl
@@ -31,7 +32,7 @@ def load_plan(k: int, intervals: int) -> dict:
     if os.path.exists(path):
         z = np.load(path)
         info = json.loads(str(z["info_json"]))
-        sol = {n: z[n] for n in ("t", "x", "u", "xdot", "tension")}
+        sol = {n: z[n] for n in ("t", "grid_t", "x", "u", "xdot", "tension")}
         sol.update({n: info[n] for n in ("energy", "cost", "status", "ok", "solve_s", "iterations", "config")})
         return sol
     os.makedirs(PLAN_DIR, exist_ok=True)
@@ -115,13 +116,63 @@ def fly_open(controller, c_plan, n_beads, t_f):
             "series_t": s[k_f, 0][::50].tolist(), "series_dev_m": devs[::50].tolist()}
 
 
+class ChainReference:
+    """The chain plan as the tether-aware laws' reference (laws.Reference at any t; capture hold after t_f as
+    guidance.TetherAwareReference): C's planned path, the plan's thrust as feed-forward, the planned line force
+    at C (last segment's tension along it), the reel set-point the planned reel-segment tension, l0'' the plan's."""
+
+    def __init__(self, sol, m_B, omega, floor_N):
+        self.plan = co.ChainPlan(sol)
+        self.t_f, self.m, self.w, self.floor = self.plan.t_f, m_B, omega, floor_N
+        self.r_f = self.plan.point_C(self.t_f)[0]
+
+    def at(self, t):
+        from tsr_controller.approach import laws
+        from tsr_controller.approach.cw import cw_drift
+        if t >= self.t_f:
+            r, v = self.r_f.copy(), np.zeros(2)
+            line = -self.floor * r / np.linalg.norm(r)
+            return laws.Reference(r, v, self.m * (-cw_drift(r, v, self.w)) - line, line, self.floor, 0.0)
+        t = max(t, 0.0)
+        r, v = self.plan.point_C(t)
+        u, tens = self.plan.control(t), self.plan.tension(t)
+        line = -max(float(tens[-1]), 0.0) * self.plan.line_direction_C(t)
+        return laws.Reference(r, v, u[:2].copy(), line, max(float(tens[0]), self.floor), float(u[2]))
+
+
+def register_chain_approach(k: int, intervals: int) -> str:
+    """Register 'tether-aware-chain-K{k}' in tsr_sil.approaches: the tether-aware laws and estimator with the
+    chain plan as reference (as approaches.NavigationApproach with the estimator)."""
+    from tsr_sil import approaches
+    name = f"tether-aware-chain-K{k}"
+
+    class ChainNavigationApproach(approaches.NavigationApproach):
+        def __init__(self, spec, trajectory, **_kw):
+            from tsr_controller.approach import controller as ctl
+            from tsr_controller.approach.estimated import EstimatedApproach
+            cfg = approaches._approach_config(spec, "tether-aware")
+            sol = load_plan(k, intervals)
+            ref = ChainReference(sol, cfg.params.m_B, cfg.params.omega, cfg.tension_ref_N)
+            self.approach = ctl.ApproachController(cfg, ref)
+            self.estimated = EstimatedApproach(self.approach)
+            self.needs_load_cell = False
+            self.trajectory = None
+            self.x_ref = None
+
+    def factory(spec, trajectory, **kw):
+        return ChainNavigationApproach(spec, trajectory, **kw)
+    factory.uses_plan = False
+    approaches.register(name, factory)
+    return name
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("what", choices=["plan", "open", "closed"])
     ap.add_argument("--beads", default="1,2,3,4,5")
     ap.add_argument("--strings", default="20,40")
-    ap.add_argument("--intervals", type=int, default=200)
-    ap.add_argument("--robot-alone", action="store_true", help="open: also the shipped robot-alone plan")
+    ap.add_argument("--intervals", type=int, default=100)
+    ap.add_argument("--robot-alone", action="store_true", help="open/closed: also the shipped robot-alone plan")
     ap.add_argument("--out")
     a = ap.parse_args(argv)
     ks = [int(k) for k in a.beads.split(",") if k]
@@ -155,6 +206,14 @@ def main(argv=None):
                 pb, c_plan, plan = chain_playback(sol)
                 emit({"plan": f"chain K={k}", "beads_plan": k, "plan_cpu_s": sol["solve_s"],
                       "plan_iterations": sol["iterations"], **fly_open(pb, c_plan, n, plan.t_f)})
+    elif a.what == "closed":
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from approach_loop_study import row, spec_of
+        names = ["tether-aware"] if a.robot_alone else []
+        names += [register_chain_approach(k, a.intervals) for k in ks]
+        for n in ns:
+            for name in names:
+                emit(row(spec_of(name, n, 230.0, 0, True)))
     if out is not sys.stdout:
         out.close()
 

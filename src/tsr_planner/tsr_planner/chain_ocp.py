@@ -48,7 +48,7 @@ class ChainConfig:
     deploy_accel_min: float = -0.2  # tsr_plant.scenario.PLANT_LIMITS [m/s^2]
     deploy_accel_max: float = 0.1
     deploy_reg: float = 1e-2  # weight of integral l0''^2 [N^2 s^4 / m^2]
-    intervals: int = 200
+    intervals: int = 100  # 200 Radau intervals stall IPOPT at 3000 iterations (K = 1, measured)
     fine_time_s: float = 60.0  # a third of the intervals on the first fine_time_s
     max_iter: int = 3000
     transcription: str = "radau"  # radau (Radau IIA, 2 stages, L-stable) | trapezoid
@@ -196,7 +196,7 @@ def _guess(cfg: ChainConfig, tg, x0, r_f):
     return X, F, np.gradient(ld, tg)
 
 
-def solve(cfg: ChainConfig, x0, r_f, initial=None) -> dict:
+def solve(cfg: ChainConfig, x0, r_f, initial=None, mu_init: float | None = None) -> dict:
     """The chain plan; x0 from initial_state(). Returns t, x (n_x, M), u (3, M), xdot, tension (K+1, M) at every
     point where the transcription evaluates the dynamics (trapezoid: the grid; radau: the grid and the stage
     points t_k + h/3; the controls are linear between grid points in both), grid_t, cost, energy, status, ok,
@@ -258,8 +258,10 @@ def solve(cfg: ChainConfig, x0, r_f, initial=None) -> dict:
     if cfg.transcription == "radau":
         opti.set_initial(XC, (2 * xg[:, :-1] + xg[:, 1:]) / 3)
         opti.set_initial(U, ug)
-    opti.solver("ipopt", {"print_time": False}, {"max_iter": cfg.max_iter, "print_level": 0, "sb": "yes",
-                                                  "tol": 1e-8, "acceptable_tol": 1e-6})
+    ipopt = {"max_iter": cfg.max_iter, "print_level": 0, "sb": "yes", "tol": 1e-8, "acceptable_tol": 1e-6}
+    if mu_init is not None:  # a warm start near the solution: start the barrier small
+        ipopt["mu_init"] = mu_init
+    opti.solver("ipopt", {"print_time": False}, ipopt)
     c0 = time.process_time()
     try:
         sol = opti.solve()
@@ -282,7 +284,27 @@ def plan_from_scenario(cfg: ChainConfig, deviation: bool = False) -> dict:
     e_th = np.array([-math.sin(th), -math.cos(th)])
     r0, v0 = l * e, l_dot * e + l * th_dot * e_th
     x0 = initial_state(cfg, r0, v0, l, l_dot)
-    return solve(cfg, x0, scenario.CAPTURE_POINT_XZ_M)
+    return solve_continued(cfg, x0, scenario.CAPTURE_POINT_XZ_M)
+
+
+def solve_continued(cfg: ChainConfig, x0, r_f, coarse_intervals: int = 40) -> dict:
+    """solve() on a grid finer than coarse_intervals warm-started from the coarse solution (mesh continuation:
+    IPOPT from the Hermite guess stalls on 200 Radau intervals, measured); solve_s and iterations are the sums."""
+    if cfg.intervals <= coarse_intervals:
+        return solve(cfg, x0, r_f)
+    coarse = solve(dataclasses.replace(cfg, intervals=coarse_intervals), x0, r_f)
+    if not coarse["ok"]:
+        return solve(cfg, x0, r_f)
+    plan = ChainPlan(coarse)
+
+    def initial(tg):
+        return (np.array([plan.state(t) for t in tg]).T, np.array([plan.control(t)[:2] for t in tg]).T,
+                np.array([plan.control(t)[2] for t in tg]))
+    fine = solve(cfg, x0, r_f, initial=initial, mu_init=1e-4)
+    fine["solve_s"] += coarse["solve_s"]
+    fine["iterations_coarse"] = coarse["iterations"]
+    fine["iterations"] += coarse["iterations"]
+    return fine
 
 
 # --------------------------------------------------------------------------------------------- the plan as data
@@ -352,14 +374,15 @@ def reintegrate(sol: dict, rtol: float = 1e-9, atol: float = 1e-9) -> dict:
 
 
 def save_npz(path: str, sol: dict) -> None:
-    """The chain plan as .npz: t (N+1,), x (4K+6, N+1) [r_1..r_K, u_1..u_K, r_C, v_C, l0, l0_dot], u (3, N+1)
-    [F_x, F_z world N, l0_ddot], xdot, tension (K+1, N+1) [N, P outward], info_json (config, cost, status)."""
+    """The chain plan as .npz: at the M evaluation points (solve()): t (M,), x (4K+6, M) [r_1..r_K, u_1..u_K, r_C, v_C, l0, l0_dot], u (3, M)
+    [F_x, F_z world N, l0_ddot], xdot, tension (K+1, M) [N, P outward], grid_t (the collocation grid),
+    info_json (config, cost, status)."""
     info = {k: sol[k] for k in ("energy", "cost", "status", "ok", "solve_s", "iterations")}
     info["config"] = sol["config"]
     info["state_layout"] = "r_1..r_K (x,z), u_1..u_K (material velocity), r_C, v_C, l0, l0_dot"
     info["control_layout"] = "F_x, F_z (world, N), l0_ddot (m/s^2)"
     with open(path, "wb") as fh:  # the exact path (np.savez would append .npz)
-        np.savez(fh, t=sol["t"], x=sol["x"], u=sol["u"], xdot=sol["xdot"], tension=sol["tension"],
+        np.savez(fh, t=sol["t"], grid_t=sol["grid_t"], x=sol["x"], u=sol["u"], xdot=sol["xdot"], tension=sol["tension"],
                  info_json=np.array(json.dumps(info)))
 
 
@@ -369,7 +392,7 @@ def summary(sol: dict) -> dict:
     x = sol["x"]
     return {"model": "chain", "beads": k, "status": sol["status"], "ok": sol["ok"], "energy_N2s": sol["energy"],
             "cost": sol["cost"], "tf": float(sol["t"][-1]), "solve_time_s": sol["solve_s"],
-            "iterations": sol["iterations"], "intervals": int(sol["t"].size - 1),
+            "iterations": sol["iterations"], "intervals": int(sol["grid_t"].size - 1),
             "tension_min_N": float(np.min(sol["tension"][:, 1:])), "tension_max_N": float(np.max(sol["tension"])),
             "l0_dot_min_mps": float(np.min(x[o + 5])), "l0_final_m": float(x[o + 4, -1]),
             "thrust_max_N": float(np.max(np.hypot(sol["u"][0], sol["u"][1]))),

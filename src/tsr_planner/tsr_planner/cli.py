@@ -53,7 +53,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--chain-beads", type=int, metavar="K", help="--model chain: beads K in [1, 10] (default 3)")
     p.add_argument("--chain-ea", type=float, metavar="N", help="--model chain: planning EA [N] (default 200)")
     p.add_argument("--chain-intervals", type=int, metavar="N", help="--model chain: collocation intervals "
-                   "(default 200)")
+                   "(default 100)")
     tf = p.add_mutually_exclusive_group()
     tf.add_argument("--tf", type=float, metavar="SECONDS", help="fixed final time [s] (default: scenario default)")
     tf.add_argument("--free-tf", action="store_true", help="free final time with a time weight (--time-weight)")
