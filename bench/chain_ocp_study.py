@@ -27,8 +27,8 @@ from tsr_planner import chain_ocp as co
 PLAN_DIR = os.path.join("build", "chain_plans")
 
 
-def load_plan(k: int, intervals: int) -> dict:
-    path = os.path.join(PLAN_DIR, f"K{k}_n{intervals}.npz")
+def load_plan(k: int, intervals: int, brake=None) -> dict:
+    path = os.path.join(PLAN_DIR, f"K{k}_n{intervals}" + (f"_brake{brake:g}" if brake else "") + ".npz")
     if os.path.exists(path):
         z = np.load(path)
         info = json.loads(str(z["info_json"]))
@@ -36,7 +36,7 @@ def load_plan(k: int, intervals: int) -> dict:
         sol.update({n: info[n] for n in ("energy", "cost", "status", "ok", "solve_s", "iterations", "config")})
         return sol
     os.makedirs(PLAN_DIR, exist_ok=True)
-    sol = co.plan_from_scenario(co.from_scenario(beads=k, intervals=intervals))
+    sol = co.plan_from_scenario(co.from_scenario(beads=k, intervals=intervals, tension_brake_N=brake))
     co.save_npz(path, sol)
     return sol
 
@@ -140,18 +140,18 @@ class ChainReference:
         return laws.Reference(r, v, u[:2].copy(), line, max(float(tens[0]), self.floor), float(u[2]))
 
 
-def register_chain_approach(k: int, intervals: int) -> str:
+def register_chain_approach(k: int, intervals: int, brake=None) -> str:
     """Register 'tether-aware-chain-K{k}' in tsr_sil.approaches: the tether-aware laws and estimator with the
     chain plan as reference (as approaches.NavigationApproach with the estimator)."""
     from tsr_sil import approaches
-    name = f"tether-aware-chain-K{k}"
+    name = f"tether-aware-chain-K{k}" + (f"-brake{brake:g}" if brake else "")
 
     class ChainNavigationApproach(approaches.NavigationApproach):
         def __init__(self, spec, trajectory, **_kw):
             from tsr_controller.approach import controller as ctl
             from tsr_controller.approach.estimated import EstimatedApproach
             cfg = approaches._approach_config(spec, "tether-aware")
-            sol = load_plan(k, intervals)
+            sol = load_plan(k, intervals, brake)
             ref = ChainReference(sol, cfg.params.m_B, cfg.params.omega, cfg.tension_ref_N)
             self.approach = ctl.ApproachController(cfg, ref)
             self.estimated = EstimatedApproach(self.approach)
@@ -173,6 +173,8 @@ def main(argv=None):
     ap.add_argument("--strings", default="20,40")
     ap.add_argument("--intervals", type=int, default=100)
     ap.add_argument("--robot-alone", action="store_true", help="open/closed: also the shipped robot-alone plan")
+    ap.add_argument("--brake", type=float, help="plan with the robot-alone guidance's tension ceiling "
+                    "(ChainConfig.tension_brake_N, e.g. 0.3)")
     ap.add_argument("--out")
     a = ap.parse_args(argv)
     ks = [int(k) for k in a.beads.split(",") if k]
@@ -185,9 +187,10 @@ def main(argv=None):
 
     if a.what == "plan":
         for k in ks:
-            sol = co.plan_from_scenario(co.from_scenario(beads=k, intervals=a.intervals))
+            sol = co.plan_from_scenario(co.from_scenario(beads=k, intervals=a.intervals, tension_brake_N=a.brake))
             os.makedirs(PLAN_DIR, exist_ok=True)
-            co.save_npz(os.path.join(PLAN_DIR, f"K{k}_n{a.intervals}.npz"), sol)
+            co.save_npz(os.path.join(PLAN_DIR, f"K{k}_n{a.intervals}" + (f"_brake{a.brake:g}" if a.brake else "")
+                                     + ".npz"), sol)
             r = co.reintegrate(sol)
             o = 4 * k
             row = co.summary(sol)
@@ -201,16 +204,16 @@ def main(argv=None):
                 pb0.saturated = 0
                 emit({"plan": "robot-alone (guidance.py)", "plan_cpu_s": cpu, **fly_open(pb0, c0, n, 230.0)})
         for k in ks:
-            sol = load_plan(k, a.intervals)
+            sol = load_plan(k, a.intervals, a.brake)
             for n in ns:
                 pb, c_plan, plan = chain_playback(sol)
-                emit({"plan": f"chain K={k}", "beads_plan": k, "plan_cpu_s": sol["solve_s"],
+                emit({"plan": f"chain K={k}" + (f", brake {a.brake:g} N" if a.brake else ""), "beads_plan": k, "plan_cpu_s": sol["solve_s"],
                       "plan_iterations": sol["iterations"], **fly_open(pb, c_plan, n, plan.t_f)})
     elif a.what == "closed":
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
         from approach_loop_study import row, spec_of
         names = ["tether-aware"] if a.robot_alone else []
-        names += [register_chain_approach(k, a.intervals) for k in ks]
+        names += [register_chain_approach(k, a.intervals, a.brake) for k in ks]
         for n in ns:
             for name in names:
                 emit(row(spec_of(name, n, 230.0, 0, True)))

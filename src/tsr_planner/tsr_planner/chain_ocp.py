@@ -47,6 +47,10 @@ class ChainConfig:
     thrust_max_N: float = 0.15  # |F| (the plant: 0.2 per body axis; the rest for feedback)
     deploy_accel_min: float = -0.2  # tsr_plant.scenario.PLANT_LIMITS [m/s^2]
     deploy_accel_max: float = 0.1
+    # optional ceiling on every segment's tension, the robot-alone guidance's braking window (guidance.py):
+    # T <= floor + (brake - floor) / (1 + (l0 / brake_length)^4); None: no ceiling
+    tension_brake_N: float | None = None
+    brake_length_m: float = 300.0
     deploy_reg: float = 1e-2  # weight of integral l0''^2 [N^2 s^4 / m^2]
     intervals: int = 100  # 200 Radau intervals stall IPOPT at 3000 iterations (K = 1, measured)
     fine_time_s: float = 60.0  # a third of the intervals on the first fine_time_s
@@ -71,6 +75,12 @@ class ChainConfig:
                 raise ChainOCPError(f"{name}={v!r} must be a number in [{lo:g}, {hi:g}]")
         if not self.deploy_accel_min < self.deploy_accel_max:
             raise ChainOCPError("deploy_accel_min must be < deploy_accel_max")
+        if self.tension_brake_N is not None and not (
+                isinstance(self.tension_brake_N, (int, float)) and math.isfinite(self.tension_brake_N)
+                and self.tension_floor_N < self.tension_brake_N <= 10.0):
+            raise ChainOCPError(f"tension_brake_N={self.tension_brake_N!r} must be None or in (tension_floor_N, 10]")
+        if not (math.isfinite(self.brake_length_m) and self.brake_length_m > 0):
+            raise ChainOCPError(f"brake_length_m={self.brake_length_m!r} must be > 0")
         if self.transcription not in ("radau", "trapezoid"):
             raise ChainOCPError(f"transcription={self.transcription!r} must be 'radau' or 'trapezoid'")
         if self.mu <= 0:
@@ -243,6 +253,10 @@ def solve(cfg: ChainConfig, x0, r_f, initial=None, mu_init: float | None = None)
     for xs, ts in path:
         opti.subject_to(ca.vec(ts) >= cfg.tension_floor_N)
         opti.subject_to(xs[o + 5, :] >= 0)
+        if cfg.tension_brake_N is not None:
+            cap = cfg.tension_floor_N + (cfg.tension_brake_N - cfg.tension_floor_N) / (
+                1 + (xs[o + 4, :] / cfg.brake_length_m) ** 4)
+            opti.subject_to(ts <= ca.repmat(cap, cfg.beads + 1, 1))
     # controls linear between grid points: their bounds (convex) at the grid points hold in between
     opti.subject_to(opti.bounded(cfg.deploy_accel_min, U[2, :], cfg.deploy_accel_max))
     opti.subject_to(ca.sum1(U[:2, :] ** 2) <= cfg.thrust_max_N**2)
@@ -390,7 +404,8 @@ def summary(sol: dict) -> dict:
     k = int(sol["config"]["beads"])
     o = 4 * k
     x = sol["x"]
-    return {"model": "chain", "beads": k, "status": sol["status"], "ok": sol["ok"], "energy_N2s": sol["energy"],
+    return {"model": "chain", "beads": k, "tension_brake_N": sol["config"].get("tension_brake_N"),
+            "EA_N": sol["config"]["EA_N"], "transcription": sol["config"]["transcription"], "status": sol["status"], "ok": sol["ok"], "energy_N2s": sol["energy"],
             "cost": sol["cost"], "tf": float(sol["t"][-1]), "solve_time_s": sol["solve_s"],
             "iterations": sol["iterations"], "intervals": int(sol["grid_t"].size - 1),
             "tension_min_N": float(np.min(sol["tension"][:, 1:])), "tension_max_N": float(np.max(sol["tension"])),
