@@ -4,6 +4,7 @@
   open  --beads 1,...    --strings 20,40             fly each plan OPEN LOOP on beads N (no noise, nominal start):
                                                      the plan's world thrust (body axes from the measured attitude),
                                                      the plan's l0''; attitude PD along the plan's last segment
+  tables [--out DIR]                                 the markdown tables of docs/chain_ocp.md from DIR's JSON lines
   closed --beads 3 --strings 20,40 [--robot-alone]   the chain plan as the reference of the tether-aware laws with
                                                      the line-force estimator (as approaches.NavigationApproach),
                                                      from the chapter's deviations, typical noise, seed 0, 230 s
@@ -166,9 +167,43 @@ def register_chain_approach(k: int, intervals: int, brake=None) -> str:
     return name
 
 
+def _rows(path):
+    return [json.loads(line) for line in open(path)] if os.path.exists(path) else []
+
+
+def tables(results_dir: str) -> str:
+    """The markdown tables of docs/chain_ocp.md from the JSON lines in results_dir."""
+    f = lambda v, d=2: "–" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else str(v))  # noqa: E731
+    out = ["| K | ceiling | status | energy ∫\|F\|²/2 [N² s] | thrust impulse [N s] | planned T max [N] | l₀(t_f) [m] "
+           "| CPU [s] | iterations | re-int. C at t_f [m] | re-int. T min [N] |", "|" + "---|" * 11]
+    for name in ("plans.jsonl", "plans_brake.jsonl"):
+        for r in _rows(os.path.join(results_dir, name)):
+            out.append(f"| {r['beads']} | {f(r.get('tension_brake_N'))} | {r['status']} | {f(r['energy_N2s'], 3)} | "
+                       f"{f(r['thrust_impulse_Ns'], 1)} | {f(r['tension_max_N'])} | {f(r['l0_final_m'], 0)} | "
+                       f"{f(r['solve_time_s'], 1)} | {r['iterations']} | {f(r['reintegrated_C_end_m'])} | "
+                       f"{f(r['reintegrated_tension_min_N'], 3)} |")
+    out += ["", "| plan | truth N | dev 30 s | 60 s | 100 s | 150 s | 200 s | t_f [m] | max dev [m] | peak T_C / T_P [N] "
+            "| slack periods | max bow [m] | fuel to t_f [N s] | plan CPU [s] |", "|" + "---|" * 14]
+    for name in ("open_loop.jsonl", "open_loop_brake.jsonl"):
+        for r in _rows(os.path.join(results_dir, name)):
+            out.append(f"| {r['plan']} | {r['n_beads']} | " + " | ".join(f(r[f'dev_{t}s_m'], 1) for t in
+                       (30, 60, 100, 150, 200, 230)) + f" | {f(r['dev_max_m'], 1)} | {f(r['peak_tension_C_N'], 1)} / "
+                       f"{f(r['peak_tension_P_N'], 1)} | {f(r['slack_percent'], 0)} % | {f(r['max_bow_m'], 0)} | "
+                       f"{f(r['fuel_tf_Ns'], 1)} | {f(r['plan_cpu_s'], 1)} |")
+    out += ["", "| reference | truth N | status | captured | err t_f [m] | err t_f+20 [m] | fuel to t_f [N s] "
+            "| peak T_C / T_P [N] | slack periods | max bow [m] |", "|" + "---|" * 10]
+    for name in ("closed_loop.jsonl", "closed_loop_brake.jsonl"):
+        for r in _rows(os.path.join(results_dir, name)):
+            out.append(f"| {r['approach']} | {r['beads']} | {r['status']} | {'**yes**' if r['captured'] else 'no'} | "
+                       f"{f(r['error_tf_m'], 3)} | {f(r['error_end_m'], 3)} | {f(r['fuel_to_tf_Ns'], 1)} | "
+                       f"{f(r['peak_T_C_N'], 2)} / {f(r['peak_T_P_N'], 2)} | {f(r['slack_percent'], 0)} % | "
+                       f"{f(r['max_bow_m'], 0)} |")
+    return "\n".join(out)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", choices=["plan", "open", "closed"])
+    ap.add_argument("what", choices=["plan", "open", "closed", "tables"])
     ap.add_argument("--beads", default="1,2,3,4,5")
     ap.add_argument("--strings", default="20,40")
     ap.add_argument("--intervals", type=int, default=100)
@@ -179,6 +214,9 @@ def main(argv=None):
     a = ap.parse_args(argv)
     ks = [int(k) for k in a.beads.split(",") if k]
     ns = [int(n) for n in a.strings.split(",") if n]
+    if a.what == "tables":
+        print(tables(a.out or os.path.join("docs", "chain_ocp_results")))
+        return
     out = open(a.out, "a") if a.out else sys.stdout
 
     def emit(row):

@@ -256,7 +256,7 @@ def solve(cfg: ChainConfig, x0, r_f, initial=None, mu_init: float | None = None)
         if cfg.tension_brake_N is not None:
             cap = cfg.tension_floor_N + (cfg.tension_brake_N - cfg.tension_floor_N) / (
                 1 + (xs[o + 4, :] / cfg.brake_length_m) ** 4)
-            opti.subject_to(ts <= ca.repmat(cap, cfg.beads + 1, 1))
+            opti.subject_to(ca.vec(ts - ca.repmat(cap, cfg.beads + 1, 1)) <= 0)
     # controls linear between grid points: their bounds (convex) at the grid points hold in between
     opti.subject_to(opti.bounded(cfg.deploy_accel_min, U[2, :], cfg.deploy_accel_max))
     opti.subject_to(ca.sum1(U[:2, :] ** 2) <= cfg.thrust_max_N**2)
