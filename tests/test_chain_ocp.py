@@ -88,3 +88,16 @@ def test_chain_cli_bad_input_is_one_line_exit_2(args, words):
     assert proc.stdout == ""
     for w in words:
         assert w in lines[0], (w, lines[0])
+
+
+def test_chain_cli_solves_and_writes_the_documented_npz(tmp_path):
+    import json
+    out = tmp_path / "chain_plan"  # written at exactly this path (no .npz appended)
+    proc = _cli("--model", "chain", "--chain-beads", "1", "--chain-intervals", "20", "--out", str(out), "--json",
+                "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["ok"] and summary["beads"] == 1 and summary["tension_min_N"] >= 0.05 - 1e-6
+    z = np.load(out)
+    assert z["x"].shape == (co.state_size(1), z["t"].size) and z["tension"].shape == (2, z["t"].size)
+    assert json.loads(str(z["info_json"]))["config"]["beads"] == 1
