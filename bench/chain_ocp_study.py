@@ -28,8 +28,16 @@ from tsr_planner import chain_ocp as co
 PLAN_DIR = os.path.join("build", "chain_plans")
 
 
-def load_plan(k: int, intervals: int, brake=None) -> dict:
-    path = os.path.join(PLAN_DIR, f"K{k}_n{intervals}" + (f"_brake{brake:g}" if brake else "") + ".npz")
+def _plan_name(k, intervals, brake=None, ea=None):
+    return (f"K{k}_n{intervals}" + (f"_brake{brake:g}" if brake else "") + (f"_ea{ea:g}" if ea else "") + ".npz")
+
+
+def _plan_cfg(k, intervals, brake=None, ea=None):
+    return co.from_scenario(beads=k, intervals=intervals, tension_brake_N=brake, **({"EA_N": ea} if ea else {}))
+
+
+def load_plan(k: int, intervals: int, brake=None, ea=None) -> dict:
+    path = os.path.join(PLAN_DIR, _plan_name(k, intervals, brake, ea))
     if os.path.exists(path):
         z = np.load(path)
         info = json.loads(str(z["info_json"]))
@@ -37,7 +45,7 @@ def load_plan(k: int, intervals: int, brake=None) -> dict:
         sol.update({n: info[n] for n in ("energy", "cost", "status", "ok", "solve_s", "iterations", "config")})
         return sol
     os.makedirs(PLAN_DIR, exist_ok=True)
-    sol = co.plan_from_scenario(co.from_scenario(beads=k, intervals=intervals, tension_brake_N=brake))
+    sol = co.plan_from_scenario(_plan_cfg(k, intervals, brake, ea))
     co.save_npz(path, sol)
     return sol
 
@@ -172,19 +180,20 @@ def _rows(path):
 
 
 def tables(results_dir: str) -> str:
-    """The markdown tables of docs/chain_ocp.md from the JSON lines in results_dir."""
+    """The markdown tables of docs/chain_ocp.md from the JSON lines in results_dir (plan rows without EA_N were
+    solved before the summary carried it, with the default 200 N)."""
     f = lambda v, d=2: "–" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else str(v))  # noqa: E731
-    out = ["| K | ceiling | status | energy ∫\|F\|²/2 [N² s] | thrust impulse [N s] | planned T max [N] | l₀(t_f) [m] "
-           "| CPU [s] | iterations | re-int. C at t_f [m] | re-int. T min [N] |", "|" + "---|" * 11]
-    for name in ("plans.jsonl", "plans_brake.jsonl"):
+    out = ["| K | ceiling | EA [N] | status | energy ∫\|F\|²/2 [N² s] | thrust impulse [N s] | planned T max [N] | l₀(t_f) [m] "
+           "| CPU [s] | iterations | re-int. C at t_f [m] | re-int. T min [N] |", "|" + "---|" * 12]
+    for name in ("plans.jsonl", "plans_brake.jsonl", "plans_ea.jsonl"):
         for r in _rows(os.path.join(results_dir, name)):
-            out.append(f"| {r['beads']} | {f(r.get('tension_brake_N'))} | {r['status']} | {f(r['energy_N2s'], 3)} | "
+            out.append(f"| {r['beads']} | {f(r.get('tension_brake_N'))} | {f(float(r.get('EA_N', 200.0)), 0)} | {r['status']} | {f(r['energy_N2s'], 3)} | "
                        f"{f(r['thrust_impulse_Ns'], 1)} | {f(r['tension_max_N'])} | {f(r['l0_final_m'], 0)} | "
                        f"{f(r['solve_time_s'], 1)} | {r['iterations']} | {f(r['reintegrated_C_end_m'])} | "
                        f"{f(r['reintegrated_tension_min_N'], 3)} |")
     out += ["", "| plan | truth N | dev 30 s | 60 s | 100 s | 150 s | 200 s | t_f [m] | max dev [m] | peak T_C / T_P [N] "
             "| slack periods | max bow [m] | fuel to t_f [N s] | plan CPU [s] |", "|" + "---|" * 14]
-    for name in ("open_loop.jsonl", "open_loop_brake.jsonl"):
+    for name in ("open_loop.jsonl", "open_loop_ea.jsonl"):
         for r in _rows(os.path.join(results_dir, name)):
             out.append(f"| {r['plan']} | {r['n_beads']} | " + " | ".join(f(r[f'dev_{t}s_m'], 1) for t in
                        (30, 60, 100, 150, 200, 230)) + f" | {f(r['dev_max_m'], 1)} | {f(r['peak_tension_C_N'], 1)} / "
@@ -210,6 +219,7 @@ def main(argv=None):
     ap.add_argument("--robot-alone", action="store_true", help="open/closed: also the shipped robot-alone plan")
     ap.add_argument("--brake", type=float, help="plan with the robot-alone guidance's tension ceiling "
                     "(ChainConfig.tension_brake_N, e.g. 0.3)")
+    ap.add_argument("--ea", type=float, help="planning EA [N] (default: ChainConfig's 200 N)")
     ap.add_argument("--out")
     a = ap.parse_args(argv)
     ks = [int(k) for k in a.beads.split(",") if k]
@@ -225,10 +235,9 @@ def main(argv=None):
 
     if a.what == "plan":
         for k in ks:
-            sol = co.plan_from_scenario(co.from_scenario(beads=k, intervals=a.intervals, tension_brake_N=a.brake))
+            sol = co.plan_from_scenario(_plan_cfg(k, a.intervals, a.brake, a.ea))
             os.makedirs(PLAN_DIR, exist_ok=True)
-            co.save_npz(os.path.join(PLAN_DIR, f"K{k}_n{a.intervals}" + (f"_brake{a.brake:g}" if a.brake else "")
-                                     + ".npz"), sol)
+            co.save_npz(os.path.join(PLAN_DIR, _plan_name(k, a.intervals, a.brake, a.ea)), sol)
             r = co.reintegrate(sol)
             o = 4 * k
             row = co.summary(sol)
@@ -242,10 +251,11 @@ def main(argv=None):
                 pb0.saturated = 0
                 emit({"plan": "robot-alone (guidance.py)", "plan_cpu_s": cpu, **fly_open(pb0, c0, n, 230.0)})
         for k in ks:
-            sol = load_plan(k, a.intervals, a.brake)
+            sol = load_plan(k, a.intervals, a.brake, a.ea)
             for n in ns:
                 pb, c_plan, plan = chain_playback(sol)
-                emit({"plan": f"chain K={k}" + (f", brake {a.brake:g} N" if a.brake else ""), "beads_plan": k, "plan_cpu_s": sol["solve_s"],
+                emit({"plan": f"chain K={k}" + (f", brake {a.brake:g} N" if a.brake else "")
+                      + (f", EA {a.ea:g} N" if a.ea else ""), "beads_plan": k, "plan_cpu_s": sol["solve_s"],
                       "plan_iterations": sol["iterations"], **fly_open(pb, c_plan, n, plan.t_f)})
     elif a.what == "closed":
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
