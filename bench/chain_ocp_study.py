@@ -193,7 +193,7 @@ def tables(results_dir: str) -> str:
                        f"{f(r['reintegrated_tension_min_N'], 3)} |")
     out += ["", "| plan | truth N | dev 30 s | 60 s | 100 s | 150 s | 200 s | t_f [m] | max dev [m] | peak T_C / T_P [N] "
             "| slack periods | max bow [m] | fuel to t_f [N s] | plan CPU [s] |", "|" + "---|" * 14]
-    for name in ("open_loop.jsonl", "open_loop_ea.jsonl"):
+    for name in ("open_loop.jsonl", "open_loop_n10.jsonl"):
         for r in _rows(os.path.join(results_dir, name)):
             out.append(f"| {r['plan']} | {r['n_beads']} | " + " | ".join(f(r[f'dev_{t}s_m'], 1) for t in
                        (30, 60, 100, 150, 200, 230)) + f" | {f(r['dev_max_m'], 1)} | {f(r['peak_tension_C_N'], 1)} / "
