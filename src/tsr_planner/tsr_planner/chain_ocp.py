@@ -15,7 +15,7 @@ Physics (orbital CW frame, SI; the truth plant tsr_plant.beads with few beads, d
   Segments: Kelvin-Voigt strings T_i = EA (eps_i + alpha eps_i'), eps_i = |r_{i+1} - r_i| / L - 1, with a planning
   EA much softer than the line's (default 200 N vs 3.1e5 N: the true axial modes are far above the plan's time
   scale, the soft EA keeps the collocation well conditioned and costs ~T/EA = 2.5e-4 of extra length at 0.05 N);
-  tension >= T_floor on every segment at every grid point after t = 0 (a string cannot push).
+  tension >= T_floor on every segment at every collocation point after t = 0 (a string cannot push).
   Reel: passive, l0'' the control within the plant's deploy limits, l0' >= 0.
   Robot: world thrust F, |F| <= thrust_max (a disc: any attitude keeps each body axis within it).
 Start: the scenario's start (a straight line at rest strain, moving with it); end: C at the capture point at rest.
