@@ -55,9 +55,11 @@ class ApproachConfig:
             ("attitude_zeta", self.attitude_zeta, 0.05, 5.0), ("tension_ref_N", self.tension_ref_N, 1e-4, 10.0),
             ("reel.k_T", self.reel.k_T, 0.0, 10.0), ("reel.tau_s", self.reel.tau_s, 1e-3, 1e3),
             ("reel.k_v", self.reel.k_v, 0.0, 5.0), ("reel.k_C", self.reel.k_C, 0.0, 1e3),
-            ("reel.tau_C_s", self.reel.tau_C_s, 1e-3, 1e3), ("reel.ceiling_C", self.reel.ceiling_C, 1.0, 1e3),
+            ("reel.tau_C_s", self.reel.tau_C_s, 1e-3, 1e3), ("reel.straight_gate_m", self.reel.straight_gate_m, 1e-3, 1e4), ("reel.ceiling_C", self.reel.ceiling_C, 1.0, 1e3),
             ("min_line_force_N", self.min_line_force_N, 0.0, 10.0),
         ]
+        if self.reel.tension_C not in laws.TENSION_C_READINGS:
+            raise ApproachConfigError(f"reel.tension_C={self.reel.tension_C!r} not in {laws.TENSION_C_READINGS}")
         for name, v, lo, hi in checks:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
                 raise ApproachConfigError(f"{name}={v!r} must be a number in [{lo:g}, {hi:g}]")
@@ -100,7 +102,7 @@ class ApproachController:
         self.saturated = 0  # periods with the translation thrust scaled to the limit
         self.last_reference: laws.Reference | None = None
         self.reel = laws.ReelLaw(cfg.reel, p.m_B, p.mu, cfg.deploy_accel_min, cfg.deploy_accel_max,
-                                 cfg.control_period_s)
+                                 cfg.control_period_s, omega=p.omega)
         self.reel.floor_C = cfg.tension_ref_N
 
     def safe_command(self) -> np.ndarray:

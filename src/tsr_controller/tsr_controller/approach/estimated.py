@@ -45,10 +45,12 @@ def estimator_config(params: Params, period_s: float, **changes) -> EstimatorCon
 
 
 def approach_inputs(est, attitude_force=None) -> ApproachInputs:
-    """The approach controller's inputs from the estimator's output (tsr_controller.approach_inputs)."""
+    """The approach controller's inputs from the estimator's output (tsr_controller.approach_inputs). The reel is
+    passive, so a negative pay-out rate is the rate sensor's noise on a stopped reel: read as 0 (it would make the
+    inputs invalid and end the flight)."""
     att = None if attitude_force is None else (float(attitude_force[0]), float(attitude_force[1]))
     return ApproachInputs(est.t_s, (float(est.r_C[0]), float(est.r_C[1])), (float(est.v_C[0]), float(est.v_C[1])),
-                          est.phi, est.phi_dot, est.l0, est.l0_dot, est.tension_P,
+                          est.phi, est.phi_dot, est.l0, max(0.0, est.l0_dot), est.tension_P,
                           (float(est.force_C[0]), float(est.force_C[1])), att)
 
 

@@ -85,6 +85,55 @@ class ReelGains:
     tau_C_s: float = 5.0  # low-pass time constant of the tension at C seen by that outer loop [s]
     tau_s: float = 1.0  # low-pass time constant of the measured reel tension [s] (keeps the law below the
     #                     line's axial modes, >= 6 rad/s here)
+    tension_C: str = "by_shape"  # what the outer loop reads as the tension at C, see tension_at_C
+    straight_gate_m: float = 1.0  # paid-out length beyond the chord at which the line counts as bowed [m]
+    straight_line_inertia: bool = False  # reel set-point + the straight line's own inertial load, weighted by
+    #                                      straightness (see ReelLaw)
+
+
+TENSION_C_READINGS = ("magnitude", "along_chord", "by_shape")
+
+
+def tension_at_C(line_force_C, r_C, l0: float, reading: str, straight_gate_m: float = 1.0) -> float:
+    """The tension at C the reel's outer loop regulates [N], from the line force on the robot at C (world).
+
+    magnitude:   |f| (sign-blind: a line that pushes the robot reads as taut).
+    along_chord: -f . e, e = r_C / |r_C|: the line's pull toward P along the chord, negative when it pushes.
+                 A string cannot push, but a straight rigid line (the design model) carries compression, and
+                 compression at C is line material overtaking the robot: the reel must brake harder; the
+                 sign-blind reading takes it for tension and lets the line run on (docs/approach.md section 11).
+    by_shape:    along_chord where the line is straight, magnitude where it bows, judged by the paid-out length
+                 l0 against the chord |PC|: weight w = clip(1 - (l0 - |PC|) / straight_gate_m, 0, 1) on the chord
+                 reading. A straight line lies on the chord, so its axial force is -f . e (any across-chord part
+                 is the rigid line's shear); a bowed string carries no shear, so its force at C lies along the
+                 string and |f| is its tension."""
+    if reading == "magnitude":
+        return math.hypot(*line_force_C)
+    r = np.asarray(r_C, float)
+    rn = float(np.linalg.norm(r))
+    along = -float(np.dot(line_force_C, r)) / rn
+    if reading == "along_chord":
+        return along
+    w = straightness(l0, rn, straight_gate_m)
+    return w * along + (1.0 - w) * math.hypot(*line_force_C)
+
+
+def straightness(l0: float, chord: float, straight_gate_m: float) -> float:
+    """1 where the paid-out length l0 equals the chord |PC| (a straight line), falling to 0 at straight_gate_m of
+    extra length (a bowed line) [-]."""
+    return min(1.0, max(0.0, 1.0 - (l0 - chord) / straight_gate_m))
+
+
+def straight_line_inertia_load(inp, l0_ddot: float, mu: float, omega: float) -> float:
+    """T_P - T_C of a straight line of density mu paid out to l0 and turning with the chord P -> C, while the reel
+    accelerates it at l0_ddot [N]: mu (-l0'' l0 + (th'^2 - 2 w th' + 3 w^2 sin^2 th) l0^2 / 2), the line's own
+    inertia, Coriolis and tidal load (the design model's radial equation, tsr_plant Plant.tether_state)."""
+    r, v = np.asarray(inp.r_C, float), np.asarray(inp.v_C, float)
+    rr = float(r @ r)
+    th_dot = float(r[1] * v[0] - r[0] * v[1]) / rr
+    sin_th = -float(r[1]) / math.sqrt(rr)
+    l0 = inp.l0
+    return mu * (-l0_ddot * l0 + (th_dot**2 - 2 * omega * th_dot + 3 * omega**2 * sin_th**2) * l0**2 / 2)
 
 
 class ReelLaw:
@@ -92,10 +141,17 @@ class ReelLaw:
 
     Below the line's axial modes the stiff line makes the reel kinematic: l0'' sets the deceleration of the
     paid-out system and the tension follows; so the feed-forward is the planned deploy acceleration and the
-    tension error, seen through a first-order filter T_f, corrects it proportionally. Never reel-in."""
+    tension error, seen through a first-order filter T_f, corrects it proportionally. Never reel-in.
 
-    def __init__(self, gains: ReelGains, m_B: float, mu: float, lower: float, upper: float, period: float):
-        self.g, self.m_B, self.mu = gains, m_B, mu
+    straight_line_inertia: where the line is straight (paid-out length = chord), the reel's load cell also carries
+    the force that decelerates the paid-out line itself (6 kg at 1.4 km): T_P = T_C + straight_line_inertia_load.
+    Regulating T_P to T_C* then fights the planned braking (the law pays out to shed the line's own inertial load,
+    measured on the coupled plant: the reel brakes at 2/3 of the plan); with the option the set-point carries that
+    load, weighted by straightness (a bowed line's inertial load does not reach the reel the same way)."""
+
+    def __init__(self, gains: ReelGains, m_B: float, mu: float, lower: float, upper: float, period: float,
+                 omega: float = 0.0):
+        self.g, self.m_B, self.mu, self.omega = gains, m_B, mu, omega
         self.lower, self.upper, self.period = lower, upper, period
         self.t_filtered: float | None = None
         self.t_c_filtered: float | None = None
@@ -109,9 +165,12 @@ class ReelLaw:
             self.t_filtered += (t_p - self.t_filtered) * min(1.0, self.period / self.g.tau_s)
         m = self.m_B + self.mu * inp.l0
         t_ref = ref.tension_P
+        if self.g.straight_line_inertia:
+            w = straightness(inp.l0, float(np.hypot(*inp.r_C)), self.g.straight_gate_m)
+            t_ref += w * straight_line_inertia_load(inp, ref.l0_ddot, self.mu, self.omega)
         if self.g.k_C and inp.line_force_C is not None:
             # a slack C end means line material is overtaking the robot: brake the line harder at the reel
-            t_c = math.hypot(*inp.line_force_C)
+            t_c = tension_at_C(inp.line_force_C, inp.r_C, inp.l0, self.g.tension_C, self.g.straight_gate_m)
             if self.t_c_filtered is None:
                 self.t_c_filtered = t_c
             self.t_c_filtered += (t_c - self.t_c_filtered) * min(1.0, self.period / self.g.tau_C_s)
