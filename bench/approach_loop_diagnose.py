@@ -68,8 +68,12 @@ def main(argv=None) -> int:
             cfg0 = ctl.default_config(a.approach, a.tf, **config_changes)
             cfg0 = dataclasses.replace(cfg0, reel=dataclasses.replace(cfg0.reel, **reel_changes))
             ctrl.approach = ctl.build(cfg0)
+        # the decision is made by ctrl.controller (tsr_controller.approach.navigation): swap its parts too
+        nav_ctrl = ctrl.controller
+        nav_ctrl.approach = ctrl.approach
         if a.load_cell:  # the perfect load cell drives the controller (the reference row)
-            ctrl.estimated = None
+            ctrl.estimated = nav_ctrl.estimated = None
+            nav_ctrl.load_cell = True
             ctrl.needs_load_cell = True
             inner0 = ctrl.command
 
@@ -86,6 +90,7 @@ def main(argv=None) -> int:
                                                                             **changes),
                                             attitude_tau_s=a.attitude_tau, attitude_gate_sigma=a.gate,
                                             plan_prior=a.plan_prior)
+        nav_ctrl.estimated = ctrl.estimated
         ctrl.needs_load_cell = True  # the truth comes in for this record only
         inner = ctrl.command
 

@@ -1,7 +1,7 @@
 """The reel's outer loop reading of the tension at C (laws.ReelGains.tension_C) side by side: the sign-blind
 magnitude |f| (the law before) against the pull along the chord -f.e (compression reads negative), on the
 straight `coupled` plant and the `beads` truth plant, estimator in the loop, typical navigation noise,
-the chapter's deviations (docs/approach.md section 11). One JSON line per run on stdout.
+the chapter's deviations (docs/approach.md section 13). One JSON line per run on stdout.
 
   PYTHONPATH=... .venv/bin/python bench/approach_rigid_line.py [--jobs 2] [--quick]
 """

@@ -1,5 +1,5 @@
 """The tether-aware reel on a straight rigid line (the design model, `coupled`): compression at C reads as
-compression, the straight line's own inertial load, and the capture it gives (docs/approach.md section 11)."""
+compression, the straight line's own inertial load, and the capture it gives (docs/approach.md section 13)."""
 import math
 
 import numpy as np
@@ -82,7 +82,7 @@ def test_reel_reading_configuration_is_validated(changes, named):
 def test_tether_aware_captures_on_the_coupled_plant(seed):
     """The estimator in the loop, typical sensor noise, the chapter's deviations, t_f = 300 s. On main (the
     sign-blind reading) C misses by 20 m at t_f: the straight line pushed the robot and the reel let it run on.
-    (At t_f = 230 s it still misses by 3-4 m: the tangential thrust saturates, docs/approach.md section 11.)"""
+    (At t_f = 230 s it still misses by 3-4 m: the tangential thrust saturates, docs/approach.md section 13.)"""
     s = tsr_sil.fly(RunSpec(plant_model="coupled", approach="tether-aware", deviation=True, tf_s=300.0,
                             sensors=NOISE, sensor_seed=seed))
     cap = s["capture"]

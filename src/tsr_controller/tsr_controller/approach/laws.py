@@ -101,7 +101,7 @@ def tension_at_C(line_force_C, r_C, l0: float, reading: str, straight_gate_m: fl
     along_chord: -f . e, e = r_C / |r_C|: the line's pull toward P along the chord, negative when it pushes.
                  A string cannot push, but a straight rigid line (the design model) carries compression, and
                  compression at C is line material overtaking the robot: the reel must brake harder; the
-                 sign-blind reading takes it for tension and lets the line run on (docs/approach.md section 11).
+                 sign-blind reading takes it for tension and lets the line run on (docs/approach.md section 13).
     by_shape:    along_chord where the line is straight, magnitude where it bows, judged by the paid-out length
                  l0 against the chord |PC|: weight w = clip(1 - (l0 - |PC|) / straight_gate_m, 0, 1) on the chord
                  reading. A straight line lies on the chord, so its axial force is -f . e (any across-chord part
