@@ -2,7 +2,7 @@
 
   PYTHONPATH=src/tsr_plant:src/tsr_planner:src/tsr_controller:src/tsr_msgs_py:src/tsr_sil \\
       .venv/bin/python bench/approach_campaign.py src/tsr_sil/config/truth_dispersions.yaml --out build/truth.jsonl \\
-      [--runs N] [--workers 2] [--summary]
+      [--runs N | --ids 0-59,70] [--approach NAME] [--workers 2] [--summary]
 
 Each run: the campaign's draw (campaign_dispersions.sample_run) -> campaign_runs.run_spec (the RunSpec seam) ->
 tsr_sil.fly. One JSON line per run, appended to --out; runs already there are skipped (resume). --summary prints
@@ -20,7 +20,22 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 
-def fly_run(path: str, run_id: int) -> dict:
+def parse_ids(text: str) -> list[int]:
+    """Run ids from '0-59,70,80-82' (ranges inclusive)."""
+    ids = []
+    for part in text.split(","):
+        lo, _, hi = part.strip().partition("-")
+        try:
+            a, b = int(lo), int(hi) if hi else int(lo)
+        except ValueError:
+            raise ValueError(f"--ids: {part!r} is not an id or a range a-b") from None
+        if a < 0 or b < a:
+            raise ValueError(f"--ids: {part!r} must be a non-negative id or a range a-b with a <= b")
+        ids.extend(range(a, b + 1))
+    return sorted(set(ids))
+
+
+def fly_run(path: str, run_id: int, approach: str | None = None) -> dict:
     import tsr_sil
     from tsr_sil.campaign_dispersions import sample_run
     from tsr_sil.campaign_runs import load_campaign, run_spec
@@ -29,9 +44,15 @@ def fly_run(path: str, run_id: int) -> dict:
     seed, values = sample_run(c, run_id)
     row = {"run_id": run_id, "seed": seed, "fault": values.get("fault_thruster", "none") != "none",
            "values": {k: v for k, v in values.items()}}
+    if approach is not None:
+        row["approach"] = approach
     c0, w0 = time.process_time(), time.perf_counter()
     try:
-        s = tsr_sil.fly(run_spec(c, values, seed))
+        spec = run_spec(c, values, seed)
+        if approach is not None:  # the same draw flown with another approach (paired comparison)
+            import dataclasses
+            spec = dataclasses.replace(spec, approach=approach)
+        s = tsr_sil.fly(spec)
         cap, teth = s["capture"] or {}, s["tether"] or {}
         row.update(status=s["status"], reason=s["reason"], captured=s["captured"],
                    error_tf_m=cap.get("error_C_at_tf_m"), error_end_m=cap.get("error_C_end_m"),
@@ -70,6 +91,9 @@ def main(argv=None) -> int:
     p.add_argument("file")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--runs", type=int, default=None, help="fly run ids 0..N-1 (default: the file's runs)")
+    p.add_argument("--ids", default=None, help="fly these run ids, e.g. 0-59 or 0-9,40 (instead of --runs)")
+    p.add_argument("--approach", default=None, help="fly the draws with this registered approach instead of the "
+                   "file's (e.g. tether-aware-first-sample)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--summary", action="store_true", help="only print the summary of --out")
     a = p.parse_args(argv)
@@ -79,12 +103,25 @@ def main(argv=None) -> int:
     if not a.summary:
         from tsr_sil.campaign_runs import load_campaign
         c = load_campaign(a.file)
-        n = c.runs if a.runs is None else a.runs
-        todo = [i for i in range(n) if i not in {r["run_id"] for r in done}]
+        if a.ids is not None:
+            try:
+                ids = parse_ids(a.ids)
+            except ValueError as exc:
+                print(f"approach_campaign: {exc}", file=sys.stderr)
+                return 2
+        else:
+            ids = list(range(c.runs if a.runs is None else a.runs))
+        if a.approach is not None:
+            from tsr_sil import approaches
+            if a.approach not in approaches.APPROACHES:
+                print(f"approach_campaign: approach {a.approach!r} is not registered "
+                      f"(known: {sorted(approaches.APPROACHES)})", file=sys.stderr)
+                return 2
+        todo = [i for i in ids if i not in {r["run_id"] for r in done}]
         a.out.parent.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         with ProcessPoolExecutor(a.workers) as pool, a.out.open("a") as f:
-            for row in pool.map(fly_run, [a.file] * len(todo), todo):
+            for row in pool.map(fly_run, [a.file] * len(todo), todo, [a.approach] * len(todo)):
                 f.write(json.dumps(row) + "\n")
                 f.flush()
                 done.append(row)

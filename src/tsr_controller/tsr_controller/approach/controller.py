@@ -2,8 +2,10 @@
 
   u = controller.command(t_ns, inputs)   # inputs: ApproachInputs; u = [l_ddot0, F_Bx, F_Bz, F_M]
 
-The guidance (a `reference` with .at(t) -> laws.Reference and .t_f) is built once, before the flight;
-after t_f it holds the capture point (terminal capture phase). Bad configuration: ApproachConfigError with
+The guidance (a `reference` with .at(t) -> laws.Reference and .t_f) is planned once: before the flight from
+the scenario's nominal start (plan_start="nominal"), or at the first command from the measured state
+(plan_start="first-sample": the dispersed release as the robot measures it, never the truth; planning takes
+no simulated time, the loop is lockstep). After t_f it holds the capture point (terminal capture phase). Bad configuration: ApproachConfigError with
 the reason. Invalid inputs: the safe command (no thrust, reel holding its rate) and mode 'invalid_input'.
 """
 from __future__ import annotations
@@ -20,6 +22,7 @@ from . import laws
 from .cw import MinEnergyTransfer, cw_drift
 
 APPROACHES = ("free-flyer", "tether-aware", "straight-line")  # the last: measured, fails (docs/approach.md)
+PLAN_STARTS = ("nominal", "first-sample")  # where the guidance is planned from (docs/approach.md section 11)
 
 
 class ApproachConfigError(ValueError):
@@ -43,10 +46,13 @@ class ApproachConfig:
     tension_ref_N: float = 0.05  # reel tension set-point (free-flyer), tension floor (tether-aware)
     reel: laws.ReelGains = dataclasses.field(default_factory=laws.ReelGains)
     min_line_force_N: float = 1e-3  # below this the attitude follows the chord instead of the line
+    plan_start: str = "nominal"  # "first-sample": plan at the first command from the measured C state
 
     def __post_init__(self):
         if self.approach not in APPROACHES:
             raise ApproachConfigError(f"approach {self.approach!r} not in {APPROACHES}")
+        if self.plan_start not in PLAN_STARTS:
+            raise ApproachConfigError(f"plan_start {self.plan_start!r} not in {PLAN_STARTS}")
         checks = [
             ("t_f", self.t_f, 1.0, 1e5), ("control_period_s", self.control_period_s, 1e-3, 10.0),
             ("thrust_max_N", self.thrust_max_N, 1e-6, 100.0),
@@ -88,10 +94,45 @@ class FreeFlyerReference:
         return laws.Reference(r, v, self.m * a_c, np.zeros(2), self.cfg.tension_ref_N, range_acc)
 
 
+class ShiftedReference:
+    """A reference planned at t0 over the horizon t_f - t0 (its own time from 0), read in absolute time."""
+
+    def __init__(self, reference, t0: float):
+        self.inner, self.t0 = reference, float(t0)
+        self.t_f = self.t0 + reference.t_f
+
+    def at(self, t: float) -> laws.Reference:
+        return self.inner.at(t - self.t0)
+
+
+def plan_reference(cfg: ApproachConfig, r0, v0, r_f=scenario.CAPTURE_POINT_XZ_M, t0: float = 0.0):
+    """The approach's guidance from C at (r0, v0) at time t0 (to the capture point at cfg.t_f)."""
+    if t0 > 0.0:
+        return ShiftedReference(plan_reference(dataclasses.replace(cfg, t_f=cfg.t_f - t0), r0, v0, r_f), t0)
+    if cfg.approach == "free-flyer":
+        return FreeFlyerReference(cfg, r0, v0, r_f)
+    if cfg.approach == "tether-aware":
+        from .guidance import TetherAwareReference
+        return TetherAwareReference(cfg, r0, v0, r_f)
+    from .guidance_line import StraightLineReference
+    return StraightLineReference(cfg, r0, v0, r_f)
+
+
+def nominal_start():
+    """C's position and velocity at the scenario's nominal start (orbital frame, Cartesian) [m, m/s]."""
+    from .inputs import cartesian_from_polar
+    return cartesian_from_polar(scenario.initial_state(deviation=False))
+
+
 class ApproachController:
-    def __init__(self, cfg: ApproachConfig, reference):
+    """reference=None: the guidance is planned at the first command (plan_from_measured) from the measured state."""
+
+    def __init__(self, cfg: ApproachConfig, reference, r_f=scenario.CAPTURE_POINT_XZ_M):
         self.cfg = cfg
         self.reference = reference
+        self.r_f = np.asarray(r_f, float)
+        self.plan_start_state = None  # (t, r, v) the deferred plan was made from; plan_fallback: why not
+        self.plan_fallback: str | None = None
         p = cfg.params
         self.mass = p.m_B
         w = cfg.translation_w_rad_s
@@ -106,6 +147,24 @@ class ApproachController:
     def safe_command(self) -> np.ndarray:
         return np.zeros(4)
 
+    def plan_from_measured(self, t: float, r_C, v_C) -> None:
+        """Plan the guidance now (if not planned yet) from C's measured position and velocity at t [s, m, m/s].
+        A measured closing range rate is dropped (the plan's passive reel r . r' >= 0 holds at the start);
+        if the guidance has no solution from there, it is planned from the nominal start (plan_fallback)."""
+        if self.reference is not None:
+            return
+        from .guidance import GuidanceError
+        r, v = np.asarray(r_C, float), np.asarray(v_C, float)
+        rv = float(r @ v)
+        if rv < 0:
+            v = v - rv / float(r @ r) * r
+        self.plan_start_state = (float(t), r.copy(), v.copy())
+        try:
+            self.reference = plan_reference(self.cfg, r, v, self.r_f, max(0.0, float(t)))
+        except (GuidanceError, ApproachConfigError) as exc:
+            self.plan_fallback = str(exc)
+            self.reference = plan_reference(self.cfg, *nominal_start(), self.r_f)
+
     def command(self, t_ns: int, inp) -> np.ndarray:
         """u = [l_ddot0, F_Bx, F_Bz, F_M] for the inputs measured at t_ns (simulated ns)."""
         problem = inp.check()
@@ -114,6 +173,7 @@ class ApproachController:
             return self.safe_command()
         cfg = self.cfg
         t = t_ns * 1e-9
+        self.plan_from_measured(t, inp.r_C, inp.v_C)
         ref = self.reference.at(t)
         ff = self.reference.at(t + 0.5 * cfg.control_period_s)  # mid-period feed-forward (zero-order hold)
         ref = dataclasses.replace(ref, thrust_ff=ff.thrust_ff, l0_ddot=ff.l0_ddot)
@@ -141,16 +201,10 @@ def default_config(approach: str = "tether-aware", t_f: float = 230.0, **changes
 
 
 def build(cfg: ApproachConfig, r0=None, v0=None, r_f=scenario.CAPTURE_POINT_XZ_M) -> ApproachController:
-    """The controller with its guidance planned from (r0, v0) (default: the scenario's nominal start)."""
+    """The controller with its guidance planned from (r0, v0) (default: the scenario's nominal start, or, with
+    cfg.plan_start == "first-sample", deferred to the first command's measured state)."""
     if r0 is None or v0 is None:
-        from .inputs import cartesian_from_polar
-        r0, v0 = cartesian_from_polar(scenario.initial_state(deviation=False))
-    if cfg.approach == "free-flyer":
-        ref = FreeFlyerReference(cfg, r0, v0, r_f)
-    elif cfg.approach == "tether-aware":
-        from .guidance import TetherAwareReference
-        ref = TetherAwareReference(cfg, r0, v0, r_f)
-    else:
-        from .guidance_line import StraightLineReference
-        ref = StraightLineReference(cfg, r0, v0, r_f)
-    return ApproachController(cfg, ref)
+        if cfg.plan_start == "first-sample":
+            return ApproachController(cfg, None, r_f)
+        r0, v0 = nominal_start()
+    return ApproachController(cfg, plan_reference(cfg, r0, v0, r_f), r_f)

@@ -119,6 +119,8 @@ class EstimatedApproach:
             f_plan = self.controller.reference.at(self._t_prev + 0.5 * self.controller.cfg.control_period_s)
             thrust[0:2] += laws.body_from_world(f_plan.line_force, self.last_estimate.phi)
         est = self.estimator.step(t, nav, deployer, thrust)
+        # plan_start "first-sample": the guidance is planned now from the first estimate (the measured release)
+        self.controller.plan_from_measured(t, est.r_C, est.v_C)
         if self.plan_prior:
             f = est.force_C + self.controller.reference.at(t).line_force
             est = dataclasses.replace(est, force_C=f)
