@@ -149,3 +149,6 @@ register("tether-aware", _navigation_factory("tether-aware"))  # docs/approach.m
 register("tether-aware-loadcell", _navigation_factory("tether-aware", load_cell=True))  # idealization
 # the guidance planned at the first command from the measured release (docs/approach.md section 11)
 register("tether-aware-first-sample", _navigation_factory("tether-aware", plan_start="first-sample"))
+# + the reel's slack-aware brake (laws.ReelGains.slack_T_N), measured in docs/approach.md section 11
+register("tether-aware-first-sample-slack", _navigation_factory("tether-aware", plan_start="first-sample",
+                                                                slack_reel=True))

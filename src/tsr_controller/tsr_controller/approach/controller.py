@@ -62,6 +62,8 @@ class ApproachConfig:
             ("reel.k_T", self.reel.k_T, 0.0, 10.0), ("reel.tau_s", self.reel.tau_s, 1e-3, 1e3),
             ("reel.k_v", self.reel.k_v, 0.0, 5.0), ("reel.k_C", self.reel.k_C, 0.0, 1e3),
             ("reel.tau_C_s", self.reel.tau_C_s, 1e-3, 1e3), ("reel.ceiling_C", self.reel.ceiling_C, 1.0, 1e3),
+            ("reel.slack_T_N", self.reel.slack_T_N, 0.0, 10.0), ("reel.take_up_mps", self.reel.take_up_mps, 0.0, 10.0),
+            ("reel.slack_tau_s", self.reel.slack_tau_s, 1e-2, 1e3), ("reel.slack_length_m", self.reel.slack_length_m, 0.0, 1e6),
             ("min_line_force_N", self.min_line_force_N, 0.0, 10.0),
         ]
         for name, v, lo, hi in checks:
@@ -193,10 +195,15 @@ class ApproachController:
         return np.array([l0dd, fbx, fbz, f_m])
 
 
-def default_config(approach: str = "tether-aware", t_f: float = 230.0, **changes) -> ApproachConfig:
+SLACK_REEL = laws.ReelGains(slack_T_N=0.025)  # the slack-aware brake below half the 0.05 N floor (section 11)
+
+
+def default_config(approach: str = "tether-aware", t_f: float = 230.0, slack_reel: bool = False,
+                   **changes) -> ApproachConfig:
     """The shipped configuration of an approach: the free-flyer baseline regulates the tension at P only
-    (as issue 15 describes it); the tether-aware approach adds the reel's outer loop on the tension at C."""
-    reel = laws.ReelGains(k_C=0.0) if approach == "free-flyer" else laws.ReelGains()
+    (as issue 15 describes it); the tether-aware approach adds the reel's outer loop on the tension at C;
+    slack_reel: with the reel's slack-aware brake (SLACK_REEL)."""
+    reel = laws.ReelGains(k_C=0.0) if approach == "free-flyer" else (SLACK_REEL if slack_reel else laws.ReelGains())
     return ApproachConfig(**{"approach": approach, "t_f": t_f, "reel": reel, **changes})
 
 
