@@ -88,8 +88,9 @@ class ReelGains:
     # slack-aware brake (off when slack_T_N = 0): while the line is short (l0 < slack_length_m: straight, as in
     # the guidance's braking) and the filtered reel tension is below slack_T_N, the line is slack and the tension
     # error says nothing about how fast the slack closes; the reel then pays out at C's measured range rate
-    # minus take_up_mps (time constant slack_tau_s), so the line comes taut at take_up_mps relative speed
-    # instead of at whatever the robot and the reel made of it (a snap ~ m v omega) (docs/approach.md section 11)
+    # minus take_up_mps (feed-forward: the planned range acceleration; time constant slack_tau_s), so the line
+    # comes taut at take_up_mps relative speed instead of at whatever the robot and the reel made of it (a snap
+    # ~ v sqrt(k m), k = EA / l). Its tension filter starts at the planned tension (docs/approach.md section 11)
     slack_T_N: float = 0.0
     slack_length_m: float = 300.0
     take_up_mps: float = 0.02
@@ -110,6 +111,7 @@ class ReelLaw:
         self.t_c_filtered: float | None = None
         self.floor_C = 0.0  # tension floor at C for the outer loop [N] (set by the controller)
         self.slack = False  # the last command was the slack-aware brake's
+        self.slack_filtered: float | None = None  # the reel tension low-passed for the slack test [N]
 
     def command(self, inp, ref: Reference) -> float:
         t_p = inp.tension_P
@@ -133,10 +135,14 @@ class ReelLaw:
         if self.g.k_v:
             r = np.asarray(inp.r_C)
             a += self.g.k_v * (float(np.dot(r, inp.v_C)) / float(np.linalg.norm(r)) - inp.l0_dot)
-        self.slack = bool(self.g.slack_T_N) and self.t_filtered < self.g.slack_T_N and inp.l0 < self.g.slack_length_m
+        if self.g.slack_T_N:
+            if self.slack_filtered is None:
+                self.slack_filtered = ref.tension_P  # not slack before the first reading says so
+            self.slack_filtered += (t_p - self.slack_filtered) * min(1.0, self.period / self.g.tau_s)
+            self.slack = self.slack_filtered < self.g.slack_T_N and inp.l0 < self.g.slack_length_m
         if self.slack:  # a slack (short, straight) line: pay out at C's range rate minus the take-up rate
             r = np.asarray(inp.r_C)
             range_rate = float(np.dot(r, inp.v_C)) / float(np.linalg.norm(r))
-            a = (range_rate - self.g.take_up_mps - inp.l0_dot) / self.g.slack_tau_s
+            a = ref.l0_ddot + (range_rate - self.g.take_up_mps - inp.l0_dot) / self.g.slack_tau_s
         a = min(max(a, self.lower), self.upper)
         return max(a, -inp.l0_dot / self.period)  # a passive reel: the rate stays >= 0
