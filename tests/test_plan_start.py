@@ -85,3 +85,28 @@ def test_the_first_sample_flight_does_not_depend_on_wall_time(keeping, monkeypat
 def test_plan_start_is_validated():
     with pytest.raises(ctl.ApproachConfigError, match="plan_start"):
         ctl.default_config("tether-aware", 230.0, plan_start="truth")
+
+
+def test_the_slack_aware_reel_brake_pays_out_at_the_range_rate_minus_the_take_up():
+    from tsr_controller.approach import laws
+    from tsr_controller.approach.inputs import ApproachInputs
+    ref = laws.Reference(np.array([50.0, 0.0]), np.array([9.5, 0.0]), np.zeros(2), np.array([-0.05, 0.0]), 0.05, -0.03)
+
+    def law(gains):
+        return laws.ReelLaw(gains, 2.0, 0.0045, -0.3, 0.1, 0.1)
+
+    def inp(t_p, l0):  # C flies away at 9.5 m/s; the reel pays out at 9.6 m/s
+        return ApproachInputs(0.0, (50.0, 0.0), (9.5, 0.0), 0.0, 0.0, l0, 9.6, t_p, (0.0, 0.0))
+    slack = laws.ReelGains(slack_T_N=0.025, take_up_mps=0.02, slack_tau_s=1.0)
+    on, off = law(slack), law(laws.ReelGains())
+    for _ in range(30):  # 3 s of a slack line (zero tension read at the reel)
+        a_on, a_off = on.command(inp(0.0, 50.0), ref), off.command(inp(0.0, 50.0), ref)
+    assert on.slack and a_on == pytest.approx(-0.03 + (9.5 - 0.02 - 9.6) / 1.0)
+    assert not off.slack and a_off != pytest.approx(a_on)
+    long_line = law(slack)  # past slack_length_m (a bowed line) the tension law stays in charge
+    for _ in range(30):
+        a_long = long_line.command(inp(0.0, 400.0), ref)
+    assert not long_line.slack and a_long != pytest.approx(a_on)
+    taut = law(slack)  # a taut line: the brake stays out
+    fresh_off = law(laws.ReelGains())
+    assert taut.command(inp(0.05, 50.0), ref) == pytest.approx(fresh_off.command(inp(0.05, 50.0), ref)) and not taut.slack
