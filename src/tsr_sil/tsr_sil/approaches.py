@@ -152,3 +152,5 @@ register("tether-aware-first-sample", _navigation_factory("tether-aware", plan_s
 # + the reel's slack-aware brake (laws.ReelGains.slack_T_N), measured in docs/approach.md section 11
 register("tether-aware-first-sample-slack", _navigation_factory("tether-aware", plan_start="first-sample",
                                                                 slack_reel=True))
+register("tether-aware-first-sample-slack-hold", _navigation_factory(
+    "tether-aware", plan_start="first-sample", slack_reel=True, attitude_hold=True))

@@ -47,6 +47,7 @@ class ApproachConfig:
     reel: laws.ReelGains = dataclasses.field(default_factory=laws.ReelGains)
     min_line_force_N: float = 1e-3  # below this the attitude follows the chord instead of the line
     plan_start: str = "nominal"  # "first-sample": plan at the first command from the measured C state
+    attitude_hold: bool = False  # estimator adapter: below its gate the attitude holds the last line angle
 
     def __post_init__(self):
         if self.approach not in APPROACHES:

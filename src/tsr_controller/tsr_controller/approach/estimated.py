@@ -62,10 +62,14 @@ class AttitudeForce:
     Measured on beads N = 20 at 230 s (docs/approach.md section 8): the attitude thruster's fuel 13.6 N s
     following the raw estimate, 4.9 N s with tau = 5 s, 2.9 N s with the perfect load cell."""
 
-    def __init__(self, period_s: float, tau_s: float = 5.0, gate_sigma: float = 3.0):
+    def __init__(self, period_s: float, tau_s: float = 5.0, gate_sigma: float = 3.0, hold: bool = False):
         self.k = min(1.0, period_s / tau_s) if tau_s > 0 else 1.0
         self.gate_sigma = gate_sigma
         self.f: np.ndarray | None = None
+        # hold: below the gate keep the last gated line angle to the chord (a direction, 0.01 N) instead of
+        # jumping to the chord direction (docs/approach.md section 11: that jump saturates F_M in a slack stretch)
+        self.hold = hold
+        self.held: np.ndarray | None = None  # unit direction in the chord's frame
 
     def update(self, force, cov, r_C) -> np.ndarray:
         """The force to follow, filtered in the chord's frame (along P -> C, across it), so that the chord's own
@@ -78,8 +82,13 @@ class AttitudeForce:
         f_chord = np.array([force @ e_c, force @ e_p])
         self.f = f_chord if self.f is None else self.f + self.k * (f_chord - self.f)
         sigma = float(np.sqrt(max(0.0, 0.5 * np.trace(np.asarray(cov, float)))))
-        if float(np.hypot(*self.f)) < self.gate_sigma * sigma:
+        mag = float(np.hypot(*self.f))
+        if mag < self.gate_sigma * sigma:
+            if self.hold and self.held is not None:
+                return 0.01 * (self.held[0] * e_c + self.held[1] * e_p)
             return np.zeros(2)
+        if self.hold and mag > 0:
+            self.held = self.f / mag
         return self.f[0] * e_c + self.f[1] * e_p
 
 
@@ -95,7 +104,8 @@ class EstimatedApproach:
         cfg = controller.cfg
         self.estimator = LineForceEstimator(config or estimator_config(cfg.params, cfg.control_period_s))
         # attitude_tau_s = 0 and attitude_gate_sigma = 0: the attitude follows the raw estimate
-        self.attitude = AttitudeForce(cfg.control_period_s, attitude_tau_s, attitude_gate_sigma)
+        self.attitude = AttitudeForce(cfg.control_period_s, attitude_tau_s, attitude_gate_sigma,
+                                      hold=getattr(cfg, "attitude_hold", False))
         # plan_prior: the estimator's force state is the deviation from the line force the guidance plans (its
         # planned changes, e.g. the end of the early braking, are then known, not learnt with the filter's lag)
         self.plan_prior = plan_prior
