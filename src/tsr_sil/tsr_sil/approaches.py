@@ -154,3 +154,5 @@ register("tether-aware-first-sample-slack", _navigation_factory("tether-aware", 
                                                                 slack_reel=True))
 register("tether-aware-first-sample-slack-hold", _navigation_factory(
     "tether-aware", plan_start="first-sample", slack_reel=True, attitude_hold=True))
+register("tether-aware-first-sample-hold", _navigation_factory(  # ablation: no slack-aware brake
+    "tether-aware", plan_start="first-sample", attitude_hold=True))
