@@ -19,9 +19,12 @@ KEPT: list = []  # the controllers the core loop built (for the assertions)
 
 
 def _keeping_factory(spec, trajectory, **kw):
-    c = approaches.APPROACHES["tether-aware-first-sample"](spec, trajectory, **kw)
+    c = approaches.APPROACHES[KEPT_NAME[0]](spec, trajectory, **kw)
     KEPT.append(c)
     return c
+
+
+KEPT_NAME = ["tether-aware"]  # the shipped approach (plans from its first measured sample)
 
 
 _keeping_factory.uses_plan = False
@@ -61,6 +64,14 @@ def test_the_plan_starts_at_the_measured_dispersed_release(keeping):
     assert ref0.v[0] - nominal.reference.at(0.0).v[0] > 0.25  # the 0.3 m/s faster ejection is in the plan
     # the estimator's plan prior reads the same (replanned) guidance the law tracks
     assert keeping[0].estimated.controller is ctrl
+
+
+def test_the_nominal_start_stays_selectable(keeping, monkeypatch):
+    monkeypatch.setitem(KEPT_NAME, 0, "tether-aware-nominal")
+    assert core_loop.fly(_spec(end_s=0.3).loop_config(), None).status == "ok"
+    ctrl = keeping[0].approach
+    assert ctrl.cfg.plan_start == "nominal" and ctrl.plan_start_state is None
+    assert ctrl.reference.at(0.0).v[0] == pytest.approx(10.0, abs=0.01)  # not the measured 10.3 m/s
 
 
 def test_the_first_sample_flight_does_not_depend_on_wall_time(keeping, monkeypatch):

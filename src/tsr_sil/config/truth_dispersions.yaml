@@ -1,7 +1,8 @@
 # The tether-aware approach (issue 15, docs/approach.md sections 8-9) on the truth plant (beads), with the
 # line-force estimator in the loop: Monte Carlo over the robot's and the line's physics, the sensors and the
 # actuators. The controller and the estimator keep the nominal model (they never see these values); the approach
-# plans its own guidance from the nominal start (no chapter plan). Run by bench/approach_campaign.py (this build's
+# plans its own guidance from its first measured sample (no chapter plan; docs/approach.md section 11; before:
+# from the nominal start, approach tether-aware-nominal). Run by bench/approach_campaign.py (this build's
 # tsr-campaign flies only the chapter approach). Faults are drawn in 9 % of the runs and reported separately.
 # Units SI (m, s, rad, kg, N). Ranges: chapter_dispersions.yaml's 1-sigma values where they exist; the line's EA
 # and alpha as in docs/truth_plant.md (Kevlar, EA 3.1e5 N, alpha 0.01 s); the navigation sensor about the typical

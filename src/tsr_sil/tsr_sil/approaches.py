@@ -145,14 +145,16 @@ def _navigation_factory(approach: str, load_cell: bool = False, **changes):
 
 
 register("free-flyer", _navigation_factory("free-flyer"))  # issue 15's baseline, the estimator in the loop
-register("tether-aware", _navigation_factory("tether-aware"))  # docs/approach.md, the estimator in the loop
+# tether-aware, the estimator in the loop (docs/approach.md section 11): the guidance planned at the first command
+# from the measured release, the reel's slack-aware brake, the attitude held below the estimate's gate
+_TETHER_AWARE = dict(plan_start="first-sample", slack_reel=True, attitude_hold=True)
+register("tether-aware", _navigation_factory("tether-aware", **_TETHER_AWARE))
+register("tether-aware-nominal", _navigation_factory("tether-aware"))  # before section 11: planned from the nominal start
 register("tether-aware-loadcell", _navigation_factory("tether-aware", load_cell=True))  # idealization
-# the guidance planned at the first command from the measured release (docs/approach.md section 11)
+# the variants measured in docs/approach.md section 11 (the last is "tether-aware")
 register("tether-aware-first-sample", _navigation_factory("tether-aware", plan_start="first-sample"))
-# + the reel's slack-aware brake (laws.ReelGains.slack_T_N), measured in docs/approach.md section 11
 register("tether-aware-first-sample-slack", _navigation_factory("tether-aware", plan_start="first-sample",
                                                                 slack_reel=True))
-register("tether-aware-first-sample-slack-hold", _navigation_factory(
-    "tether-aware", plan_start="first-sample", slack_reel=True, attitude_hold=True))
 register("tether-aware-first-sample-hold", _navigation_factory(  # ablation: no slack-aware brake
     "tether-aware", plan_start="first-sample", attitude_hold=True))
+register("tether-aware-first-sample-slack-hold", _navigation_factory("tether-aware", **_TETHER_AWARE))
