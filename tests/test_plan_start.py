@@ -96,6 +96,10 @@ def test_the_first_sample_flight_does_not_depend_on_wall_time(keeping, monkeypat
 def test_plan_start_is_validated():
     with pytest.raises(ctl.ApproachConfigError, match="plan_start"):
         ctl.default_config("tether-aware", 230.0, plan_start="truth")
+    with pytest.raises(ctl.ApproachConfigError, match="attitude_hold"):
+        ctl.default_config("tether-aware", 230.0, attitude_hold="yes")
+    with pytest.raises(ctl.ApproachConfigError, match="slack_T_N"):
+        ctl.default_config("tether-aware", 230.0, reel=ctl.laws.ReelGains(slack_T_N=-1.0))
 
 
 def test_the_slack_aware_reel_brake_pays_out_at_the_range_rate_minus_the_take_up():

@@ -5,8 +5,9 @@
 The guidance (a `reference` with .at(t) -> laws.Reference and .t_f) is planned once: before the flight from
 the scenario's nominal start (plan_start="nominal"), or at the first command from the measured state
 (plan_start="first-sample": the dispersed release as the robot measures it, never the truth; planning takes
-no simulated time, the loop is lockstep). After t_f it holds the capture point (terminal capture phase). Bad configuration: ApproachConfigError with
-the reason. Invalid inputs: the safe command (no thrust, reel holding its rate) and mode 'invalid_input'.
+no simulated time, the loop is lockstep). After t_f it holds the capture point (terminal capture phase).
+Bad configuration: ApproachConfigError with the reason. Invalid inputs: the safe command (no thrust, reel
+holding its rate) and mode 'invalid_input'.
 """
 from __future__ import annotations
 
@@ -54,6 +55,8 @@ class ApproachConfig:
             raise ApproachConfigError(f"approach {self.approach!r} not in {APPROACHES}")
         if self.plan_start not in PLAN_STARTS:
             raise ApproachConfigError(f"plan_start {self.plan_start!r} not in {PLAN_STARTS}")
+        if not isinstance(self.attitude_hold, bool):
+            raise ApproachConfigError(f"attitude_hold={self.attitude_hold!r} must be true or false")
         checks = [
             ("t_f", self.t_f, 1.0, 1e5), ("control_period_s", self.control_period_s, 1e-3, 10.0),
             ("thrust_max_N", self.thrust_max_N, 1e-6, 100.0),
@@ -63,8 +66,10 @@ class ApproachConfig:
             ("reel.k_T", self.reel.k_T, 0.0, 10.0), ("reel.tau_s", self.reel.tau_s, 1e-3, 1e3),
             ("reel.k_v", self.reel.k_v, 0.0, 5.0), ("reel.k_C", self.reel.k_C, 0.0, 1e3),
             ("reel.tau_C_s", self.reel.tau_C_s, 1e-3, 1e3), ("reel.ceiling_C", self.reel.ceiling_C, 1.0, 1e3),
-            ("reel.slack_T_N", self.reel.slack_T_N, 0.0, 10.0), ("reel.take_up_mps", self.reel.take_up_mps, 0.0, 10.0),
-            ("reel.slack_tau_s", self.reel.slack_tau_s, 1e-2, 1e3), ("reel.slack_length_m", self.reel.slack_length_m, 0.0, 1e6),
+            ("reel.slack_T_N", self.reel.slack_T_N, 0.0, 10.0),
+            ("reel.take_up_mps", self.reel.take_up_mps, 0.0, 10.0),
+            ("reel.slack_tau_s", self.reel.slack_tau_s, 1e-2, 1e3),
+            ("reel.slack_length_m", self.reel.slack_length_m, 0.0, 1e6),
             ("min_line_force_N", self.min_line_force_N, 0.0, 10.0),
         ]
         for name, v, lo, hi in checks:
