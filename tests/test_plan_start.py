@@ -66,9 +66,12 @@ def test_the_plan_starts_at_the_measured_dispersed_release(keeping):
     assert keeping[0].estimated.controller is ctrl
 
 
-def test_the_nominal_start_stays_selectable(keeping, monkeypatch):
-    monkeypatch.setitem(KEPT_NAME, 0, "tether-aware-nominal")
-    assert core_loop.fly(_spec(end_s=0.3).loop_config(), None).status == "ok"
+def test_the_nominal_start_stays_selectable(keeping):
+    KEPT_NAME[0] = "tether-aware-nominal"
+    try:
+        assert core_loop.fly(_spec(end_s=0.3).loop_config(), None).status == "ok"
+    finally:
+        KEPT_NAME[0] = "tether-aware"
     ctrl = keeping[0].approach
     assert ctrl.cfg.plan_start == "nominal" and ctrl.plan_start_state is None
     assert ctrl.reference.at(0.0).v[0] == pytest.approx(10.0, abs=0.01)  # not the measured 10.3 m/s
