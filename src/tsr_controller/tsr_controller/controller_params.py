@@ -14,9 +14,9 @@ from .control_law import CONSTANT_GAINS, MODES, SCHEDULED_GAINS, SCHEDULES, Gain
 _S, _C = SCHEDULED_GAINS, CONSTANT_GAINS
 # the decision the node runs: the chapter's tracking law on /tsr/trajectory, or an approach with its own guidance
 # closed through the navigation and deployer readings (tsr_controller.approach.navigation)
-APPROACH_CHOICES = ("chapter", "tether-aware", "free-flyer")
+APPROACH_CHOICES = ("chapter", "tether-aware", "tether-aware-nominal", "free-flyer")  # = tsr_controller.approach.navigation.VARIANTS
 PARAMS = [
-    ParamSpec("approach", "chapter", "chapter (tracks /tsr/trajectory with the chapter's law) | tether-aware | "
+    ParamSpec("approach", "chapter", "chapter (tracks /tsr/trajectory with the chapter's law) | tether-aware | tether-aware-nominal | "
               "free-flyer (own guidance from /tsr/nav/odometry and /tsr/deployer/state, the line force estimated; "
               "no trajectory needed)", choices=APPROACH_CHOICES),
     ParamSpec("approach_tf_s", 230.0, "capture time t_f of the tether-aware / free-flyer guidance [s]", (1.0, 1e5)),

@@ -85,10 +85,10 @@ class NavigationApproach:
     needs_navigation = True
     uses_plan = False
 
-    def __init__(self, spec, trajectory, approach: str, load_cell: bool = False):
+    def __init__(self, spec, trajectory, approach: str, load_cell: bool = False, **changes):
         from tsr_controller.approach import navigation
 
-        self.controller = navigation.from_values(approach, approach_values(spec), load_cell)
+        self.controller = navigation.from_values(approach, approach_values(spec), load_cell, **changes)
         self.approach = self.controller.approach
         self.estimated = self.controller.estimated
         self.needs_load_cell = load_cell
@@ -133,15 +133,27 @@ def node_approach(name: str) -> str | None:
     return getattr(APPROACHES.get(name), "node_approach", "chapter" if name == "chapter" else None)
 
 
-def _navigation_factory(approach: str, load_cell: bool = False):
+def _navigation_factory(approach: str, load_cell: bool = False, **changes):
+    """changes: ApproachConfig fields over the named configuration (a variant: the core loop only, the
+    controller node's parameters do not carry them)."""
     def factory(spec, trajectory, **_kwargs):
-        return NavigationApproach(spec, trajectory, approach, load_cell)
+        return NavigationApproach(spec, trajectory, approach, load_cell, **changes)
     factory.uses_plan = False
-    factory.node_approach = None if load_cell else approach
+    factory.node_approach = None if load_cell or changes else approach
     factory.__doc__ = f"{approach}{' with a perfect load cell at C' if load_cell else ' with the estimator'}"
     return factory
 
 
 register("free-flyer", _navigation_factory("free-flyer"))  # issue 15's baseline, the estimator in the loop
-register("tether-aware", _navigation_factory("tether-aware"))  # docs/approach.md, the estimator in the loop
-register("tether-aware-loadcell", _navigation_factory("tether-aware", load_cell=True))  # idealization
+# tether-aware (docs/approach.md section 15): planned from the measured release, slack-aware reel brake, attitude
+# hold; tether-aware-nominal: planned once from the nominal start (sections 8-10); both also in the ROS graph
+register("tether-aware", _navigation_factory("tether-aware"))
+register("tether-aware-nominal", _navigation_factory("tether-aware-nominal"))
+register("tether-aware-loadcell", _navigation_factory("tether-aware-nominal", load_cell=True))  # idealization (§4)
+# the ablations measured in docs/approach.md section 15 (core loop only)
+register("tether-aware-first-sample", _navigation_factory("tether-aware-nominal", plan_start="first-sample"))
+register("tether-aware-first-sample-slack", _navigation_factory("tether-aware-nominal", plan_start="first-sample",
+                                                                slack_reel=True))
+register("tether-aware-first-sample-hold", _navigation_factory(  # ablation: no slack-aware brake
+    "tether-aware-nominal", plan_start="first-sample", attitude_hold=True))
+register("tether-aware-first-sample-slack-hold", _navigation_factory("tether-aware"))  # = tether-aware (its rows' name)

@@ -21,7 +21,16 @@ from . import controller as ctl
 from .estimated import EstimatedApproach
 from .inputs import ApproachInputs
 
-APPROACHES = ("tether-aware", "free-flyer")  # what the controller node's `approach` parameter may name
+# what the controller node's `approach` parameter may name: base approach and its configuration over
+# controller.default_config (the same for the node and the core loop, tsr_sil.approaches)
+VARIANTS = {
+    # the shipped tether-aware approach (docs/approach.md section 15): the guidance planned at the first command
+    # from the measured release, the reel's slack-aware brake, the attitude held below the estimate's gate
+    "tether-aware": ("tether-aware", dict(plan_start="first-sample", slack_reel=True, attitude_hold=True)),
+    "tether-aware-nominal": ("tether-aware", {}),  # planned once from the scenario's nominal start (before it)
+    "free-flyer": ("free-flyer", {}),  # issue 15's baseline
+}
+APPROACHES = tuple(VARIANTS)
 DEFAULT_TF_S = 230.0  # an approach's capture time when none is set (the chapter's t_f)
 # the approach controller's modes in the tracking law's vocabulary (the core loop and the node report these)
 LOOP_MODES = {"invalid_input": "invalid_state", "approach": "tracking", "capture": "holding_final"}
@@ -32,13 +41,15 @@ def approach_values(values: dict) -> dict:
     return {k: values.get(k) for k in ("approach", "approach_tf_s", "control_period_s", *PHYSICAL_NAMES)}
 
 
-def from_values(approach: str, values: dict, load_cell: bool = False) -> "NavigationController":
-    """The controller of `approach` from controller-node parameter values: approach_tf_s (capture time),
-    control_period_s and the physical parameters (missing ones: the defaults). ValueError with the reason."""
-    if approach not in APPROACHES:
+def from_values(approach: str, values: dict, load_cell: bool = False, **changes) -> "NavigationController":
+    """The controller of `approach` (a VARIANTS name) from controller-node parameter values: approach_tf_s
+    (capture time), control_period_s and the physical parameters (missing ones: the defaults); changes:
+    ApproachConfig fields over the variant's (core-loop variants). ValueError with the reason."""
+    if approach not in VARIANTS:
         raise ValueError(f"approach {approach!r} is not an own-guidance approach (known: {', '.join(APPROACHES)})")
-    cfg = ctl.default_config(approach, float(values.get("approach_tf_s", DEFAULT_TF_S)), params=model_params(values),
-                             control_period_s=float(values["control_period_s"]))
+    base, variant = VARIANTS[approach]
+    cfg = ctl.default_config(base, float(values.get("approach_tf_s", DEFAULT_TF_S)), params=model_params(values),
+                             control_period_s=float(values["control_period_s"]), **{**variant, **changes})
     return NavigationController(ctl.build(cfg), load_cell)
 
 
