@@ -4,7 +4,7 @@
   ros__parameters:
     # physical parameters (m_B, I_B, mu, d, d_M, orbit_altitude_m, tether_EA_N, tether_damping_s):
     # share/tsr_plant/config/physical.yaml, one file for every node (--params-file it too)
-    approach: chapter             # chapter (tracks /tsr/trajectory) | tether-aware | free-flyer (own guidance)
+    approach: chapter             # chapter (tracks /tsr/trajectory) | tether-aware | tether-aware-nominal | free-flyer (own guidance)
     approach_tf_s: 230.0          # capture time t_f of the tether-aware / free-flyer guidance [s]
     mode: coordinated             # coordinated (attitude decoupling) | traditional (separate loops)
     gain_schedule: scheduled      # scheduled (theta gains x m* l) | constant (the chapter's)
