@@ -62,7 +62,7 @@ def end_time_s(spec) -> float:
     return capture_time_s(spec) + HOLD_S
 
 
-def _approach_config(spec, approach: str):
+def _approach_config(spec, approach: str, **changes):
     """tsr_controller.approach configuration: t_f, the control period; the robot the controller believes in is
     the nominal one with the spec's shared `params` (never plant_params: those are the truth only)."""
     import dataclasses as dc
@@ -75,7 +75,7 @@ def _approach_config(spec, approach: str):
     believed = {k: float(v) for k, v in dict(getattr(run, "params", {}) or {}).items() if k in names}
     period = 1.0 / float(getattr(run, "rate_hz", 10.0))
     return ctl.default_config(approach, capture_time_s(run), params=Params().replace(**believed),
-                              control_period_s=period)
+                              control_period_s=period, **changes)
 
 
 class NavigationApproach:
@@ -87,11 +87,11 @@ class NavigationApproach:
     needs_navigation = True
     uses_plan = False
 
-    def __init__(self, spec, trajectory, approach: str, load_cell: bool = False):
+    def __init__(self, spec, trajectory, approach: str, load_cell: bool = False, **changes):
         from tsr_controller.approach import controller as ctl
         from tsr_controller.approach.estimated import EstimatedApproach
 
-        self.approach = ctl.build(_approach_config(spec, approach))
+        self.approach = ctl.build(_approach_config(spec, approach, **changes))
         self.estimated = None if load_cell else EstimatedApproach(self.approach)
         self.needs_load_cell = load_cell
         self.trajectory = None
@@ -136,9 +136,9 @@ def uses_plan(name: str) -> bool:
     return getattr(APPROACHES.get(name), "uses_plan", True)
 
 
-def _navigation_factory(approach: str, load_cell: bool = False):
+def _navigation_factory(approach: str, load_cell: bool = False, **changes):
     def factory(spec, trajectory, **_kwargs):
-        return NavigationApproach(spec, trajectory, approach, load_cell)
+        return NavigationApproach(spec, trajectory, approach, load_cell, **changes)
     factory.uses_plan = False
     factory.__doc__ = f"{approach}{' with a perfect load cell at C' if load_cell else ' with the estimator'}"
     return factory
@@ -146,4 +146,5 @@ def _navigation_factory(approach: str, load_cell: bool = False):
 
 register("free-flyer", _navigation_factory("free-flyer"))  # issue 15's baseline, the estimator in the loop
 register("tether-aware", _navigation_factory("tether-aware"))  # docs/approach.md, the estimator in the loop
+register("tether-aware-fuel", _navigation_factory("tether-aware", guidance_cost="fuel"))  # §11: the L1 (fuel) plan
 register("tether-aware-loadcell", _navigation_factory("tether-aware", load_cell=True))  # idealization

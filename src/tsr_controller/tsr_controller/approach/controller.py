@@ -22,6 +22,9 @@ from .cw import MinEnergyTransfer, cw_drift
 APPROACHES = ("free-flyer", "tether-aware", "straight-line")  # the last: measured, fails (docs/approach.md)
 
 
+GUIDANCE_COSTS = ("energy", "fuel")  # guidance.BrakeGuidanceConfig.cost (docs/approach.md section 11)
+
+
 class ApproachConfigError(ValueError):
     """An approach parameter is not acceptable; the message says why."""
 
@@ -43,6 +46,7 @@ class ApproachConfig:
     tension_ref_N: float = 0.05  # reel tension set-point (free-flyer), tension floor (tether-aware)
     reel: laws.ReelGains = dataclasses.field(default_factory=laws.ReelGains)
     min_line_force_N: float = 1e-3  # below this the attitude follows the chord instead of the line
+    guidance_cost: str = "energy"  # tether-aware guidance: "energy" (integral |F|^2/2) or "fuel" (integral |F|_1)
 
     def __post_init__(self):
         if self.approach not in APPROACHES:
@@ -61,6 +65,8 @@ class ApproachConfig:
         for name, v, lo, hi in checks:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
                 raise ApproachConfigError(f"{name}={v!r} must be a number in [{lo:g}, {hi:g}]")
+        if self.guidance_cost not in GUIDANCE_COSTS:
+            raise ApproachConfigError(f"guidance_cost {self.guidance_cost!r} not in {GUIDANCE_COSTS}")
         if not self.deploy_accel_min < 0 < self.deploy_accel_max:
             raise ApproachConfigError(f"deploy acceleration limits [{self.deploy_accel_min}, {self.deploy_accel_max}] "
                                       "must bracket 0")

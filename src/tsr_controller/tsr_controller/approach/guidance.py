@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from . import laws
+from .controller import GUIDANCE_COSTS, ApproachConfigError
 from .cw import MinEnergyTransfer, cw_drift
 
 
@@ -36,6 +37,30 @@ class BrakeGuidanceConfig:
     intervals: int = 200
     fine_time_s: float = 60.0  # a third of the intervals on the first fine_time_s
     max_iter: int = 3000
+    # "energy": integral |F|^2/2 (the chapter's); "fuel": integral |F_along| + |F_across| (the thrust the robot pays
+    # on its body axes, x along the chord, where the attitude law points it) + fuel_energy_weight * |F|^2/(2 F_max)
+    # + fuel_rate_weight * |F'|^2 (regularity), solved from the energy plan as its initial guess
+    cost: str = "energy"
+    fuel_energy_weight: float = 0.05  # [1]: the energy term relative to the L1 term at the thrust bound
+    fuel_rate_weight: float = 1.0  # [s^2 / N]: weight of integral |F'|^2 dt, smooths the bang-off-bang switches
+
+    def __post_init__(self):
+        if self.cost not in GUIDANCE_COSTS:
+            raise ApproachConfigError(f"guidance cost {self.cost!r} not in {GUIDANCE_COSTS}")
+        for name, lo, hi in (("tension_floor_N", 0.0, 10.0), ("tension_brake_N", 0.0, 10.0),
+                             ("brake_length_m", 1e-3, 1e7), ("thrust_max_N", 1e-6, 100.0),
+                             ("fine_time_s", 0.0, 1e5), ("fuel_energy_weight", 0.0, 1e3),
+                             ("fuel_rate_weight", 0.0, 1e6)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+                raise ApproachConfigError(f"{name}={v!r} must be a number in [{lo:g}, {hi:g}]")
+        if self.tension_brake_N < self.tension_floor_N:
+            raise ApproachConfigError(f"tension_brake_N={self.tension_brake_N} must be >= tension_floor_N="
+                                f"{self.tension_floor_N}")
+        for name, lo in (("intervals", 6), ("max_iter", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise ApproachConfigError(f"{name}={v!r} must be an integer >= {lo}")
 
 
 class GuidanceError(RuntimeError):
@@ -56,6 +81,11 @@ def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConf
     F 2xK, T K) (default: the free-flyer transfer); tension_start_N: pins T at the start (clipped to its bounds);
     force_bias_N: a constant world force (x, z) [N] on the robot besides F and the planned line pull (default 0)."""
     bias = np.zeros(2) if force_bias_N is None else np.asarray(force_bias_N, float)
+    if g.cost == "fuel" and initial is None:  # continuation: the energy plan is the fuel problem's initial guess
+        first = plan(t_f, r0, v0, r_f, m_B, omega, dataclasses.replace(g, cost="energy"),
+                     tension_start_N=tension_start_N, force_bias_N=force_bias_N)
+        initial = lambda tg: (first["x"], first["F"], first["T"])  # noqa: E731 (same grid: same config)
+    solve_before_s = 0.0 if g.cost == "energy" or initial is None else float(locals().get("first", {}).get("solve_s", 0.0))
     tg = _grid(t_f, g)
     n = tg.size - 1
     opti = ca.Opti()
@@ -70,7 +100,10 @@ def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConf
         drift = ca.vertcat(2 * w * v[1], -2 * w * v[0] + 3 * w**2 * r[1])
         return ca.vertcat(v, drift + (fk - tk * r / rn + bias) / m_B), rn
 
-    fs, cost = [], 0
+    fuel = g.cost == "fuel"
+    if fuel:
+        S = opti.variable(2, n + 1)  # slacks: S >= |F along the chord|, |F across it| (the body axes' thrust)
+    fs, l1, cost = [], [], 0
     for k in range(n + 1):
         fk, rn = f(X[:, k], F[:, k], T[0, k])
         fs.append(fk)
@@ -78,10 +111,26 @@ def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConf
         opti.subject_to(opti.bounded(g.tension_floor_N, T[0, k], cap))
         opti.subject_to(ca.sumsqr(F[:, k]) <= g.thrust_max_N**2)
         opti.subject_to(ca.dot(X[:2, k], X[2:, k]) >= 0)
+        e = X[:2, k] / rn
+        f_along = e[0] * F[0, k] + e[1] * F[1, k]
+        f_across = -e[1] * F[0, k] + e[0] * F[1, k]
+        if fuel:
+            opti.subject_to(opti.bounded(-S[0, k], f_along, S[0, k]))
+            opti.subject_to(opti.bounded(-S[1, k], f_across, S[1, k]))
+            l1.append(S[0, k] + S[1, k])
+        else:
+            l1.append(ca.fabs(f_along) + ca.fabs(f_across))
+    l1_integral = 0
     for k in range(n):
         h = float(tg[k + 1] - tg[k])
         opti.subject_to(X[:, k + 1] == X[:, k] + h / 2 * (fs[k] + fs[k + 1]))
-        cost += h / 4 * (ca.sumsqr(F[:, k]) + ca.sumsqr(F[:, k + 1]))
+        energy = h / 4 * (ca.sumsqr(F[:, k]) + ca.sumsqr(F[:, k + 1]))
+        l1_integral += h / 2 * (l1[k] + l1[k + 1])
+        if fuel:
+            cost += h / 2 * (l1[k] + l1[k + 1]) + g.fuel_energy_weight / g.thrust_max_N * energy
+            cost += g.fuel_rate_weight * h * ca.sumsqr((F[:, k + 1] - F[:, k]) / h)
+        else:
+            cost += energy
         cost += 1e-2 * h * ((T[0, k + 1] - T[0, k]) / h) ** 2
     opti.subject_to(X[:, 0] == np.r_[r0, v0])
     if tension_start_N is not None:
@@ -101,6 +150,10 @@ def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConf
         opti.set_initial(X, x_i)
         opti.set_initial(F, f_i)
         opti.set_initial(T, np.reshape(t_i, (1, -1)))
+    if fuel:  # the slacks at |F| per chord axis of the initial guess
+        x0, f0 = np.asarray(opti.debug.value(X, opti.initial())), np.asarray(opti.debug.value(F, opti.initial()))
+        e0 = x0[:2] / np.linalg.norm(x0[:2], axis=0)
+        opti.set_initial(S, np.abs(np.array([e0[0] * f0[0] + e0[1] * f0[1], -e0[1] * f0[0] + e0[0] * f0[1]])) + 1e-4)
     opti.solver("ipopt", {"print_time": False}, {"max_iter": g.max_iter, "print_level": 0, "sb": "yes",
                                                   "tol": 1e-8, "acceptable_tol": 1e-6})
     t0 = time.perf_counter()
@@ -110,7 +163,8 @@ def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConf
         raise GuidanceError(f"tether-aware guidance OCP failed: {opti.return_status()} (t_f={t_f} s)") from None
     return {"t": tg, "x": np.array(sol.value(X)), "F": np.array(sol.value(F)),
             "T": np.array(sol.value(T)).ravel(), "xdot": np.array([np.array(sol.value(v)).ravel() for v in fs]).T,
-            "cost": float(sol.value(cost)), "solve_s": time.perf_counter() - t0,
+            "cost": float(sol.value(cost)), "fuel_chord_axes_Ns": float(sol.value(l1_integral)),
+            "solve_s": time.perf_counter() - t0 + solve_before_s,
             "iterations": int(sol.stats()["iter_count"])}
 
 
@@ -124,7 +178,8 @@ class TetherAwareReference:
         self.line_inertia = line_inertia
         p = cfg.params
         self.m, self.w, self.mu = p.m_B, p.omega, p.mu
-        self.g = guidance or BrakeGuidanceConfig(tension_floor_N=cfg.tension_ref_N, thrust_max_N=cfg.plan_thrust_max_N)
+        self.g = guidance or BrakeGuidanceConfig(tension_floor_N=cfg.tension_ref_N, thrust_max_N=cfg.plan_thrust_max_N,
+                                                 cost=cfg.guidance_cost)
         self.r_f = np.asarray(r_f, float)
         self.solution = s = plan(cfg.t_f, r0, v0, r_f, p.m_B, p.omega, self.g)
         self._t, self._x, self._xd = s["t"], s["x"], s["xdot"]

@@ -1,0 +1,137 @@
+"""Fuel vs t_f vs miss vs peak tension with the estimator in the loop: energy and fuel guidance, free-flyer baseline.
+
+  PYTHONPATH=src/tsr_plant:src/tsr_planner:src/tsr_controller:src/tsr_msgs_py:src/tsr_sil \\
+      .venv/bin/python bench/approach_fuel_study.py [--approach tether-aware tether-aware-fuel free-flyer] \\
+      [--beads 20 40] [--tf 230 260 300 400] [--seeds 0] [--shard k/K] > OUT.jsonl
+  .venv/bin/python bench/approach_fuel_study.py --plans [--tf ...]     # the plans alone (+ the no-line bound)
+
+Every flight: `tsr_sil.fly` (the registered approach as `tsr-sil --approach` flies it), beads, the chapter's
+deviations, typical navigation and deployer noise (TYPICAL_*_NOISE_STD), t_f + 20 s hold. Besides the summary,
+the commands are recorded per period to split the fuel to t_f per thruster and into the guidance's feed-forward
+(in body axes, |F_ff,Bx| + |F_ff,Bz|) and the rest (feedback, the cancelled line-force deviation, the attitude).
+One JSON line per flight (docs/approach.md section 11).
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import time
+
+import numpy as np
+
+from tsr_plant.navigation import TYPICAL_DEPLOYER_NOISE_STD, TYPICAL_NAV_NOISE_STD
+
+import tsr_sil
+from tsr_sil import approaches
+from tsr_sil.spec import RunSpec
+
+RECORDED = "fuel-study-recorded"
+
+
+def _recording_factory(inner_name: str, record: list):
+    inner = approaches.APPROACHES[inner_name]
+
+    def factory(spec, trajectory, **kw):
+        from tsr_controller.approach import laws
+        ctrl = inner(spec, trajectory, **kw)
+        law = ctrl.approach
+        law_command = law.command
+
+        def command(t_ns, inp):
+            u = law_command(t_ns, inp)
+            ref = law.last_reference
+            record.append((t_ns * 1e-9, *u, *laws.body_from_world(ref.thrust_ff, inp.phi)))
+            return u
+        law.command = command
+        return ctrl
+    factory.uses_plan = False
+    return factory
+
+
+def fly_row(approach: str, beads: int, tf: float, seed: int) -> dict:
+    record: list = []
+    approaches.register(RECORDED, _recording_factory(approach, record))
+    spec = RunSpec(plant_model="beads", beads=beads, approach=RECORDED, deviation=True, tf_s=tf,
+                   sensors={"nav_noise_std": list(TYPICAL_NAV_NOISE_STD),
+                            "deployer_noise_std": list(TYPICAL_DEPLOYER_NOISE_STD)}, sensor_seed=seed)
+    c0 = time.process_time()
+    s = tsr_sil.fly(spec)
+    cpu = time.process_time() - c0
+    r = np.array(record)
+    t, u, ff = r[:, 0], r[:, 1:5], r[:, 5:7]
+    dt = np.full(t.size, 1.0 / float(spec.rate_hz))  # zero-order hold over one control period
+    m = t < tf - 1e-9
+    per = {name: float(np.sum(np.abs(u[m, i + 1]) * dt[m])) for i, name in enumerate(("F_Bx", "F_Bz", "F_M"))}
+    cap, teth = s["capture"] or {}, s["tether"] or {}
+    fuel = cap.get("fuel_to_tf_Ns")
+    return {"approach": approach, "beads": beads, "tf_s": tf, "seed": seed, "status": s["status"],
+            "captured": s["captured"], "error_tf_m": cap.get("error_C_at_tf_m"),
+            "error_end_m": cap.get("error_C_end_m"), "max_error_hold_m": cap.get("max_error_C_hold_m"),
+            "fuel_to_tf_Ns": fuel, "commanded_fuel_to_tf_Ns": per,
+            "feedforward_fuel_to_tf_Ns": float(np.sum(np.abs(ff[m]).sum(axis=1) * dt[m])),
+            "peak_T_C_N": teth.get("peak_substep_tension_C_N"), "peak_T_P_N": teth.get("peak_substep_tension_P_N"),
+            "max_bow_m": teth.get("max_bow_m"), "slack_percent": s["slack_percent"],
+            "saturation_percent": s["saturation_percent"], "cpu_s": cpu, "wall_s": s["wall_s"]}
+
+
+def plan_rows(tfs) -> list:
+    """The guidance plans alone from the nominal start: fuel on the chord axes of the energy and the fuel plan, and
+    the same fuel OCP without the line (floor and braking tension 0): the transfer's own minimum."""
+    from tsr_controller.approach import guidance as gd
+    from tsr_controller.approach.inputs import cartesian_from_polar
+    from tsr_plant import scenario
+    from tsr_plant.model import Params
+
+    p = Params()
+    r0, v0 = cartesian_from_polar(scenario.initial_state(deviation=False))
+    rows = []
+    for tf in tfs:
+        for name, g in (("energy", gd.BrakeGuidanceConfig()), ("fuel", gd.BrakeGuidanceConfig(cost="fuel")),
+                        ("fuel, no line", gd.BrakeGuidanceConfig(cost="fuel", tension_floor_N=0.0,
+                                                                 tension_brake_N=0.0)),
+                        ("energy, no line", gd.BrakeGuidanceConfig(tension_floor_N=0.0, tension_brake_N=0.0))):
+            try:
+                s = gd.plan(tf, r0, v0, scenario.CAPTURE_POINT_XZ_M, p.m_B, p.omega, g)
+            except gd.GuidanceError as exc:
+                rows.append({"plan": name, "tf_s": tf, "error": str(exc)})
+                continue
+            fn = np.linalg.norm(s["F"], axis=0)
+            rows.append({"plan": name, "tf_s": tf, "fuel_chord_axes_Ns": s["fuel_chord_axes_Ns"],
+                         "thrust_impulse_Ns": float(np.trapezoid(fn, s["t"])),
+                         "line_impulse_Ns": float(np.trapezoid(s["T"], s["t"])),
+                         "nodes_at_bound_percent": float(100 * np.mean(fn > 0.999 * g.thrust_max_N)),
+                         "solve_s": s["solve_s"], "iterations": s["iterations"]})
+    return rows
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--approach", nargs="+", default=["tether-aware", "tether-aware-fuel", "free-flyer"])
+    p.add_argument("--beads", type=int, nargs="+", default=[20, 40])
+    p.add_argument("--tf", type=float, nargs="+", default=[230.0, 260.0, 300.0, 400.0])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--shard", default="0/1", help="k/K: fly every K-th flight from the k-th")
+    p.add_argument("--plans", action="store_true", help="the plans only (no flight)")
+    a = p.parse_args(argv)
+    if a.plans:
+        for row in plan_rows(a.tf):
+            print(json.dumps(row), flush=True)
+        return 0
+    try:
+        k, n = (int(v) for v in a.shard.split("/"))
+        if not 0 <= k < n:
+            raise ValueError
+    except ValueError:
+        p.error(f"--shard {a.shard!r} must be k/K with 0 <= k < K")
+    unknown = [x for x in a.approach if x not in approaches.APPROACHES]
+    if unknown:
+        p.error(f"approach {unknown[0]!r} is not registered (known: {sorted(approaches.APPROACHES)})")
+    flights = list(itertools.product(a.tf, a.beads, a.seeds, a.approach))[k::n]
+    for tf, beads, seed, approach in flights:
+        print(json.dumps(fly_row(approach, beads, tf, seed)), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
