@@ -66,6 +66,7 @@ def fly_row(approach: str, beads: int, tf: float, seed: int) -> dict:
     cap, teth = s["capture"] or {}, s["tether"] or {}
     fuel = cap.get("fuel_to_tf_Ns")
     return {"approach": approach, "beads": beads, "tf_s": tf, "seed": seed, "status": s["status"],
+            "reason": s.get("reason") or s.get("status_reason"),
             "captured": s["captured"], "error_tf_m": cap.get("error_C_at_tf_m"),
             "error_end_m": cap.get("error_C_end_m"), "max_error_hold_m": cap.get("max_error_C_hold_m"),
             "fuel_to_tf_Ns": fuel, "commanded_fuel_to_tf_Ns": per,

@@ -47,8 +47,11 @@ def estimator_config(params: Params, period_s: float, **changes) -> EstimatorCon
 def approach_inputs(est, attitude_force=None) -> ApproachInputs:
     """The approach controller's inputs from the estimator's output (tsr_controller.approach_inputs)."""
     att = None if attitude_force is None else (float(attitude_force[0]), float(attitude_force[1]))
+    # the reel only pays out: a negative rate reading is the deployer's noise on a stopped reel (seen at t_f >= 300 s,
+    # where the reel stops before t_f; ApproachInputs refuses l0_dot < 0 and the run ended as an invalid state)
+    l0_dot = max(float(est.l0_dot), 0.0)
     return ApproachInputs(est.t_s, (float(est.r_C[0]), float(est.r_C[1])), (float(est.v_C[0]), float(est.v_C[1])),
-                          est.phi, est.phi_dot, est.l0, est.l0_dot, est.tension_P,
+                          est.phi, est.phi_dot, est.l0, l0_dot, est.tension_P,
                           (float(est.force_C[0]), float(est.force_C[1])), att)
 
 
