@@ -38,7 +38,9 @@ def test_fuel_plan_satisfies_its_constraints(plans):
     assert np.all(np.linalg.norm(s["F"], axis=0) <= g.thrust_max_N + 1e-6)
     assert np.allclose(s["x"][:, 0], np.r_[r0, v0], atol=1e-6)
     assert np.allclose(s["x"][:, -1], [1000.0, -1000.0, 0.0, 0.0], atol=1e-6)
-    assert np.all(np.sum(s["x"][:2] * s["x"][2:], axis=0) >= -1e-6)  # passive reel
+    range_rate = np.sum(s["x"][:2] * s["x"][2:], axis=0) / rn
+    assert g.range_rate_slope_m_s2 > 0  # the fuel plan's default: the reel pays out until t_f
+    assert np.all(range_rate >= g.range_rate_slope_m_s2 * (T_F - s["t"]) - 1e-6)  # (and the passive reel)
     # the collocation defects: the trapezoid rule holds between the nodes
     h = np.diff(s["t"])
     assert np.allclose(s["x"][:, 1:] - s["x"][:, :-1], h / 2 * (s["xdot"][:, 1:] + s["xdot"][:, :-1]), atol=1e-6)
@@ -59,6 +61,7 @@ def test_fuel_plan_uses_less_fuel_than_the_energy_plan(plans):
     ({"fuel_rate_weight": float("nan")}, "fuel_rate_weight"),
     ({"tension_brake_N": 0.01}, "tension_brake_N"),
     ({"intervals": 2}, "intervals"),
+    ({"range_rate_slope_m_s2": -0.1}, "range_rate_slope_m_s2"),
 ])
 def test_bad_guidance_configuration_is_refused_with_the_reason(kw, words):
     with pytest.raises(ctl.ApproachConfigError, match=words):

@@ -43,11 +43,17 @@ class BrakeGuidanceConfig:
     cost: str = "energy"
     fuel_energy_weight: float = 0.05  # [1]: the energy term relative to the L1 term at the thrust bound
     fuel_rate_weight: float = 1.0  # [s^2 / N]: weight of integral |F'|^2 dt, smooths the bang-off-bang switches
+    # range rate >= range_rate_slope_m_s2 * (t_f - t): the reel pays out until t_f. Without it the fuel plan lets the
+    # line brake the robot, arrives early and holds at rest against the line (400 s: from 337 s), where on the string
+    # the line swings taut (docs/approach.md section 11). None: 0 for the energy cost, FUEL_RANGE_RATE_SLOPE for fuel
+    range_rate_slope_m_s2: float | None = None
 
     def __post_init__(self):
         if self.cost not in GUIDANCE_COSTS:
             raise ApproachConfigError(f"guidance cost {self.cost!r} not in {GUIDANCE_COSTS}")
-        for name, lo, hi in (("tension_floor_N", 0.0, 10.0), ("tension_brake_N", 0.0, 10.0),
+        if self.range_rate_slope_m_s2 is None:
+            object.__setattr__(self, "range_rate_slope_m_s2", FUEL_RANGE_RATE_SLOPE if self.cost == "fuel" else 0.0)
+        for name, lo, hi in (("range_rate_slope_m_s2", 0.0, 1.0), ("tension_floor_N", 0.0, 10.0), ("tension_brake_N", 0.0, 10.0),
                              ("brake_length_m", 1e-3, 1e7), ("thrust_max_N", 1e-6, 100.0),
                              ("fine_time_s", 0.0, 1e5), ("fuel_energy_weight", 0.0, 1e3),
                              ("fuel_rate_weight", 0.0, 1e6)):
@@ -61,6 +67,9 @@ class BrakeGuidanceConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise ApproachConfigError(f"{name}={v!r} must be an integer >= {lo}")
+
+
+FUEL_RANGE_RATE_SLOPE = 0.005  # [m/s^2] the fuel plan's default range_rate_slope_m_s2
 
 
 class GuidanceError(RuntimeError):
@@ -110,7 +119,7 @@ def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConf
         cap = g.tension_floor_N + (g.tension_brake_N - g.tension_floor_N) / (1 + (rn / g.brake_length_m) ** 4)
         opti.subject_to(opti.bounded(g.tension_floor_N, T[0, k], cap))
         opti.subject_to(ca.sumsqr(F[:, k]) <= g.thrust_max_N**2)
-        opti.subject_to(ca.dot(X[:2, k], X[2:, k]) >= 0)
+        opti.subject_to(ca.dot(X[:2, k], X[2:, k]) >= g.range_rate_slope_m_s2 * float(t_f - tg[k]) * rn)
         e = X[:2, k] / rn
         f_along = e[0] * F[0, k] + e[1] * F[1, k]
         f_across = -e[1] * F[0, k] + e[0] * F[1, k]
