@@ -4,6 +4,7 @@
       .venv/bin/python bench/approach_fuel_study.py [--approach tether-aware tether-aware-fuel free-flyer] \\
       [--beads 20 40] [--tf 230 260 300 400] [--seeds 0] [--shard k/K] > OUT.jsonl
   .venv/bin/python bench/approach_fuel_study.py --plans [--tf ...]     # the plans alone (+ the no-line bound)
+  .venv/bin/python bench/approach_fuel_study.py --table OUT.jsonl ...   # the markdown table of flown rows
 
 Every flight: `tsr_sil.fly` (the registered approach as `tsr-sil --approach` flies it), beads, the chapter's
 deviations, typical navigation and deployer noise (TYPICAL_*_NOISE_STD), t_f + 20 s hold. Besides the summary,
@@ -41,7 +42,11 @@ def _recording_factory(inner_name: str, record: list):
         def command(t_ns, inp):
             u = law_command(t_ns, inp)
             ref = law.last_reference
-            record.append((t_ns * 1e-9, *u, *laws.body_from_world(ref.thrust_ff, inp.phi)))
+            e, e_dot = np.asarray(inp.r_C) - ref.r, np.asarray(inp.v_C) - ref.v
+            pd = -law.mass * (law.k_p * e + law.k_d * e_dot)
+            dev = np.zeros(2) if inp.line_force_C is None else -(np.asarray(inp.line_force_C) - ref.line_force)
+            record.append((t_ns * 1e-9, *u, *laws.body_from_world(ref.thrust_ff, inp.phi),
+                           *laws.body_from_world(pd, inp.phi), *laws.body_from_world(dev, inp.phi)))
             return u
         law.command = command
         return ctrl
@@ -49,7 +54,7 @@ def _recording_factory(inner_name: str, record: list):
     return factory
 
 
-def fly_row(approach: str, beads: int, tf: float, seed: int) -> dict:
+def fly_row(approach: str, beads: int, tf: float, seed: int, dump: str | None = None) -> dict:
     record: list = []
     approaches.register(RECORDED, _recording_factory(approach, record))
     spec = RunSpec(plant_model="beads", beads=beads, approach=RECORDED, deviation=True, tf_s=tf,
@@ -59,7 +64,9 @@ def fly_row(approach: str, beads: int, tf: float, seed: int) -> dict:
     s = tsr_sil.fly(spec)
     cpu = time.process_time() - c0
     r = np.array(record)
-    t, u, ff = r[:, 0], r[:, 1:5], r[:, 5:7]
+    if dump:
+        np.save(dump, r)  # per period: t, u (4), feed-forward, PD, line-force deviation (body x, z each)
+    t, u, ff, pd, dev = r[:, 0], r[:, 1:5], r[:, 5:7], r[:, 7:9], r[:, 9:11]
     dt = np.full(t.size, 1.0 / float(spec.rate_hz))  # zero-order hold over one control period
     m = t < tf - 1e-9
     per = {name: float(np.sum(np.abs(u[m, i + 1]) * dt[m])) for i, name in enumerate(("F_Bx", "F_Bz", "F_M"))}
@@ -70,6 +77,10 @@ def fly_row(approach: str, beads: int, tf: float, seed: int) -> dict:
             "captured": s["captured"], "error_tf_m": cap.get("error_C_at_tf_m"),
             "error_end_m": cap.get("error_C_end_m"), "max_error_hold_m": cap.get("max_error_C_hold_m"),
             "fuel_to_tf_Ns": fuel, "commanded_fuel_to_tf_Ns": per,
+            # integral |part| per body axis (x, z) to t_f of the translation command's three parts (before saturation;
+            # they are not additive: the parts cancel in part)
+            "parts_to_tf_Ns": {name: [float(np.sum(np.abs(v[m, i]) * dt[m])) for i in (0, 1)]
+                               for name, v in (("feedforward", ff), ("pd", pd), ("line_force_deviation", dev))},
             "feedforward_fuel_to_tf_Ns": float(np.sum(np.abs(ff[m]).sum(axis=1) * dt[m])),
             "peak_T_C_N": teth.get("peak_substep_tension_C_N"), "peak_T_P_N": teth.get("peak_substep_tension_P_N"),
             "max_bow_m": teth.get("max_bow_m"), "slack_percent": s["slack_percent"],
@@ -106,6 +117,26 @@ def plan_rows(tfs) -> list:
     return rows
 
 
+def table(paths) -> str:
+    """The markdown trade-off table of flight rows (JSON lines files), sorted by t_f, string, seed, approach."""
+    rows = [json.loads(line) for path in paths for line in open(path) if line.strip()]
+    order = {"free-flyer": 0, "tether-aware": 1, "tether-aware-fuel": 2}
+    rows.sort(key=lambda r: (r["tf_s"], r["beads"], r["seed"], order.get(r["approach"], 9), r["approach"]))
+    f = lambda v, d=3: "n/a" if v is None else f"{v:.{d}f}"  # noqa: E731
+    out = ["| t_f [s] | N | seed | approach | err t_f / t_f+20 [m] | fuel to t_f [N s] | F_Bx / F_Bz / F_M [N s] "
+           "| feed-forward [N s] | peak T_C / T_P [N] | sat. F_Bx / F_Bz | captured | ≤ 2 N |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        c, sat = r["commanded_fuel_to_tf_Ns"], r["saturation_percent"]
+        low = r["peak_T_C_N"] <= 2.0 and r["peak_T_P_N"] <= 2.0
+        out.append(f"| {r['tf_s']:.0f} | {r['beads']} | {r['seed']} | {r['approach']} | {f(r['error_tf_m'])} / "
+                   f"{f(r['error_end_m'])} | {f(r['fuel_to_tf_Ns'], 1)} | {c['F_Bx']:.1f} / {c['F_Bz']:.1f} / "
+                   f"{c['F_M']:.1f} | {r['feedforward_fuel_to_tf_Ns']:.1f} | {r['peak_T_C_N']:.2f} / "
+                   f"{r['peak_T_P_N']:.2f} | {sat.get('F_Bx', 0):.1f} / {sat.get('F_Bz', 0):.1f} % | "
+                   f"{'**yes**' if r['captured'] else 'no'} | {'yes' if low else 'no'} |")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--approach", nargs="+", default=["tether-aware", "tether-aware-fuel", "free-flyer"])
@@ -114,7 +145,11 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--shard", default="0/1", help="k/K: fly every K-th flight from the k-th")
     p.add_argument("--plans", action="store_true", help="the plans only (no flight)")
+    p.add_argument("--table", nargs="+", metavar="JSONL", help="print the markdown table of these rows (no flight)")
     a = p.parse_args(argv)
+    if a.table:
+        print(table(a.table))
+        return 0
     if a.plans:
         for row in plan_rows(a.tf):
             print(json.dumps(row), flush=True)
