@@ -58,14 +58,20 @@ VARIANTS = {"tether-aware": "energy", "tether-aware-fuel": "fuel"}  # approaches
 
 
 def fly_row(approach: str, beads: int, tf: float, seed: int, dump: str | None = None,
-            reel_ceiling: float | None = None) -> dict:
+            reel_ceiling: float | None = None, plan_thrust: float | None = None) -> dict:
     record: list = []
-    label = approach
+    changes, notes = {}, []
     if reel_ceiling is not None:  # the tether-aware reel's outer-loop ceiling (laws.ReelGains.ceiling_C, shipped 4)
         from tsr_controller.approach import laws
-        label = f"{approach} (ceiling_C={reel_ceiling:g})"
-        approaches.register(label, approaches._navigation_factory(
-            "tether-aware", guidance_cost=VARIANTS[approach], reel=laws.ReelGains(ceiling_C=reel_ceiling)))
+        changes["reel"] = laws.ReelGains(ceiling_C=reel_ceiling)
+        notes.append(f"ceiling_C={reel_ceiling:g}")
+    if plan_thrust is not None:  # the guidance's thrust bound (ApproachConfig.plan_thrust_max_N, shipped 0.15 N)
+        changes["plan_thrust_max_N"] = plan_thrust
+        notes.append(f"plan |F| <= {plan_thrust:g} N")
+    if changes:
+        label = f"{approach} ({', '.join(notes)})"
+        approaches.register(label, approaches._navigation_factory("tether-aware", guidance_cost=VARIANTS[approach],
+                                                                  **changes))
         approach = label
     approaches.register(RECORDED, _recording_factory(approach, record))
     spec = RunSpec(plant_model="beads", beads=beads, approach=RECORDED, deviation=True, tf_s=tf,
@@ -157,6 +163,8 @@ def main(argv=None) -> int:
     p.add_argument("--shard", default="0/1", help="k/K: fly every K-th flight from the k-th")
     p.add_argument("--reel-ceiling", type=float, default=None,
                    help="tether-aware approaches: the reel outer loop's ceiling_C (shipped 4)")
+    p.add_argument("--plan-thrust", type=float, default=None,
+                   help="tether-aware approaches: the guidance's thrust bound plan_thrust_max_N [N] (shipped 0.15)")
     p.add_argument("--plans", action="store_true", help="the plans only (no flight)")
     p.add_argument("--table", nargs="+", metavar="JSONL", help="print the markdown table of these rows (no flight)")
     a = p.parse_args(argv)
@@ -173,12 +181,14 @@ def main(argv=None) -> int:
             raise ValueError
     except ValueError:
         p.error(f"--shard {a.shard!r} must be k/K with 0 <= k < K")
-    unknown = [x for x in a.approach if x not in (VARIANTS if a.reel_ceiling is not None else approaches.APPROACHES)]
+    unknown = [x for x in a.approach if x not in (VARIANTS if a.reel_ceiling is not None or a.plan_thrust is not None
+                                                 else approaches.APPROACHES)]
     if unknown:
         p.error(f"approach {unknown[0]!r} is not registered (known: {sorted(approaches.APPROACHES)})")
     flights = list(itertools.product(a.tf, a.beads, a.seeds, a.approach))[k::n]
     for tf, beads, seed, approach in flights:
-        print(json.dumps(fly_row(approach, beads, tf, seed, reel_ceiling=a.reel_ceiling)), flush=True)
+        print(json.dumps(fly_row(approach, beads, tf, seed, reel_ceiling=a.reel_ceiling,
+                                         plan_thrust=a.plan_thrust)), flush=True)
     return 0
 
 
