@@ -47,16 +47,22 @@ class BrakeGuidanceConfig:
     # line brake the robot, arrives early and holds at rest against the line (400 s: from 337 s), where on the string
     # the line swings taut (docs/approach.md section 11). None: 0 for the energy cost, FUEL_RANGE_RATE_SLOPE for fuel
     range_rate_slope_m_s2: float | None = None
+    # weight of integral T'^2 dt [s^2/N: N s per (N/s)^2 s], the end of the early braking ramps over ~10 s instead of
+    # ~2 s (the fuel plan's, with 1e-2: the C end went slack and snapped, docs/approach.md section 11).
+    # None: 1e-2 for the energy cost, FUEL_TENSION_RATE_WEIGHT for fuel
+    tension_rate_weight: float | None = None
 
     def __post_init__(self):
         if self.cost not in GUIDANCE_COSTS:
             raise ApproachConfigError(f"guidance cost {self.cost!r} not in {GUIDANCE_COSTS}")
+        if self.tension_rate_weight is None:
+            object.__setattr__(self, "tension_rate_weight", FUEL_TENSION_RATE_WEIGHT if self.cost == "fuel" else 1e-2)
         if self.range_rate_slope_m_s2 is None:
             object.__setattr__(self, "range_rate_slope_m_s2", FUEL_RANGE_RATE_SLOPE if self.cost == "fuel" else 0.0)
         for name, lo, hi in (("range_rate_slope_m_s2", 0.0, 1.0), ("tension_floor_N", 0.0, 10.0), ("tension_brake_N", 0.0, 10.0),
                              ("brake_length_m", 1e-3, 1e7), ("thrust_max_N", 1e-6, 100.0),
                              ("fine_time_s", 0.0, 1e5), ("fuel_energy_weight", 0.0, 1e3),
-                             ("fuel_rate_weight", 0.0, 1e6)):
+                             ("fuel_rate_weight", 0.0, 1e6), ("tension_rate_weight", 0.0, 1e6)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
                 raise ApproachConfigError(f"{name}={v!r} must be a number in [{lo:g}, {hi:g}]")
@@ -70,6 +76,7 @@ class BrakeGuidanceConfig:
 
 
 FUEL_RANGE_RATE_SLOPE = 0.005  # [m/s^2] the fuel plan's default range_rate_slope_m_s2
+FUEL_TENSION_RATE_WEIGHT = 1.0  # the fuel plan's default tension_rate_weight
 
 
 class GuidanceError(RuntimeError):
@@ -140,7 +147,7 @@ def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConf
             cost += g.fuel_rate_weight * h * ca.sumsqr((F[:, k + 1] - F[:, k]) / h)
         else:
             cost += energy
-        cost += 1e-2 * h * ((T[0, k + 1] - T[0, k]) / h) ** 2
+        cost += g.tension_rate_weight * h * ((T[0, k + 1] - T[0, k]) / h) ** 2
     opti.subject_to(X[:, 0] == np.r_[r0, v0])
     if tension_start_N is not None:
         rn0 = float(np.hypot(*r0))
