@@ -146,7 +146,8 @@ def table(paths) -> str:
     for r in rows:
         c, sat = r["commanded_fuel_to_tf_Ns"], r["saturation_percent"]
         low = r["peak_T_C_N"] <= 2.0 and r["peak_T_P_N"] <= 2.0
-        out.append(f"| {r['tf_s']:.0f} | {r['beads']} | {r['seed']} | {r['approach']} | {f(r['error_tf_m'])} / "
+        name = r["approach"].replace("|", "\\|")  # a label may hold |F|
+        out.append(f"| {r['tf_s']:.0f} | {r['beads']} | {r['seed']} | {name} | {f(r['error_tf_m'])} / "
                    f"{f(r['error_end_m'])} | {f(r['fuel_to_tf_Ns'], 1)} | {c['F_Bx']:.1f} / {c['F_Bz']:.1f} / "
                    f"{c['F_M']:.1f} | {r['feedforward_fuel_to_tf_Ns']:.1f} | {r['peak_T_C_N']:.2f} / "
                    f"{r['peak_T_P_N']:.2f} | {sat.get('F_Bx', 0):.1f} / {sat.get('F_Bz', 0):.1f} % | "
