@@ -119,7 +119,12 @@ def plan_rows(tfs) -> list:
         for name, g in (("energy", gd.BrakeGuidanceConfig()), ("fuel", gd.BrakeGuidanceConfig(cost="fuel")),
                         ("fuel, no line", gd.BrakeGuidanceConfig(cost="fuel", tension_floor_N=0.0,
                                                                  tension_brake_N=0.0)),
-                        ("energy, no line", gd.BrakeGuidanceConfig(tension_floor_N=0.0, tension_brake_N=0.0))):
+                        ("energy, no line", gd.BrakeGuidanceConfig(tension_floor_N=0.0, tension_brake_N=0.0)),
+                        # the bound: no line, |F| <= 0.2 sqrt 2 N (contains the plant's 0.2 N per body axis), no
+                        # regularisation terms: the least integral |F_along| + |F_across| of the transfer itself
+                        ("fuel, no line, |F| <= 0.283 N, no regularisation", gd.BrakeGuidanceConfig(
+                            cost="fuel", tension_floor_N=0.0, tension_brake_N=0.0, thrust_max_N=0.2 * 2**0.5,
+                            fuel_energy_weight=0.0, fuel_rate_weight=0.0))):
             try:
                 s = gd.plan(tf, r0, v0, scenario.CAPTURE_POINT_XZ_M, p.m_B, p.omega, g)
             except gd.GuidanceError as exc:
