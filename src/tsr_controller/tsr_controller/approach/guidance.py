@@ -10,7 +10,8 @@ Planning model (orbital frame, Cartesian, SI): robot a point of mass m_B at C,
 controls: thrust F (world, |F| <= thrust_max so any attitude keeps each body axis within it) and the
 line tension at C, T, with  T_floor <= T <= T_floor + (T_brake - T_floor) / (1 + (|r| / l_brake)^4):
 braking allowed only while the line is short. Passive reel: r . r' >= 0. Start: the scenario state; end:
-the capture point at rest. Cost: integral of |F|^2 / 2 (the chapter's energy cost) + a small smoothing of T.
+the capture point at rest. Cost: integral of |F|^2 / 2 (the chapter's energy cost) + a small smoothing of T; or, with
+cost="fuel", the body-axis fuel integral |F_along| + |F_across| (+ small regularising terms, docs/approach.md sec. 11).
 The reel's set-point is the planned tension (optionally plus the straight line's deceleration, measured
 worse), its feed-forward the plan's range acceleration. Trapezoidal collocation on a grid refined at the start; IPOPT.
 """
@@ -59,8 +60,9 @@ class BrakeGuidanceConfig:
             object.__setattr__(self, "tension_rate_weight", FUEL_TENSION_RATE_WEIGHT if self.cost == "fuel" else 1e-2)
         if self.range_rate_slope_m_s2 is None:
             object.__setattr__(self, "range_rate_slope_m_s2", FUEL_RANGE_RATE_SLOPE if self.cost == "fuel" else 0.0)
-        for name, lo, hi in (("range_rate_slope_m_s2", 0.0, 1.0), ("tension_floor_N", 0.0, 10.0), ("tension_brake_N", 0.0, 10.0),
-                             ("brake_length_m", 1e-3, 1e7), ("thrust_max_N", 1e-6, 100.0),
+        for name, lo, hi in (("range_rate_slope_m_s2", 0.0, 1.0), ("tension_floor_N", 0.0, 10.0),
+                             ("tension_brake_N", 0.0, 10.0), ("brake_length_m", 1e-3, 1e7),
+                             ("thrust_max_N", 1e-6, 100.0),
                              ("fine_time_s", 0.0, 1e5), ("fuel_energy_weight", 0.0, 1e3),
                              ("fuel_rate_weight", 0.0, 1e6), ("tension_rate_weight", 0.0, 1e6)):
             v = getattr(self, name)
@@ -68,7 +70,7 @@ class BrakeGuidanceConfig:
                 raise ApproachConfigError(f"{name}={v!r} must be a number in [{lo:g}, {hi:g}]")
         if self.tension_brake_N < self.tension_floor_N:
             raise ApproachConfigError(f"tension_brake_N={self.tension_brake_N} must be >= tension_floor_N="
-                                f"{self.tension_floor_N}")
+                                      f"{self.tension_floor_N}")
         for name, lo in (("intervals", 6), ("max_iter", 1)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
@@ -97,11 +99,12 @@ def plan(t_f: float, r0, v0, r_f, m_B: float, omega: float, g: BrakeGuidanceConf
     F 2xK, T K) (default: the free-flyer transfer); tension_start_N: pins T at the start (clipped to its bounds);
     force_bias_N: a constant world force (x, z) [N] on the robot besides F and the planned line pull (default 0)."""
     bias = np.zeros(2) if force_bias_N is None else np.asarray(force_bias_N, float)
+    solve_before_s = 0.0  # the continuation's first solve, counted in solve_s
     if g.cost == "fuel" and initial is None:  # continuation: the energy plan is the fuel problem's initial guess
         first = plan(t_f, r0, v0, r_f, m_B, omega, dataclasses.replace(g, cost="energy"),
                      tension_start_N=tension_start_N, force_bias_N=force_bias_N)
         initial = lambda tg: (first["x"], first["F"], first["T"])  # noqa: E731 (same grid: same config)
-    solve_before_s = 0.0 if g.cost == "energy" or initial is None else float(locals().get("first", {}).get("solve_s", 0.0))
+        solve_before_s = first["solve_s"]
     tg = _grid(t_f, g)
     n = tg.size - 1
     opti = ca.Opti()
