@@ -10,7 +10,7 @@ Every flight: `tsr_sil.fly` (the registered approach as `tsr-sil --approach` fli
 deviations, typical navigation and deployer noise (TYPICAL_*_NOISE_STD), t_f + 20 s hold. Besides the summary,
 the commands are recorded per period to split the fuel to t_f per thruster and into the guidance's feed-forward
 (in body axes, |F_ff,Bx| + |F_ff,Bz|) and the rest (feedback, the cancelled line-force deviation, the attitude).
-One JSON line per flight (docs/approach.md section 11).
+One JSON line per flight (docs/approach.md section 13).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The fuel-cost (L1) tether-aware guidance (guidance.BrakeGuidanceConfig(cost="fuel"), docs/approach.md section 11)."""
+"""The fuel-cost (L1) tether-aware guidance (guidance.BrakeGuidanceConfig(cost="fuel"), docs/approach.md section 13)."""
 import numpy as np
 import pytest
 

@@ -14,6 +14,8 @@ Lockstep order (what plant_node + controller_node do over /tsr/state and /tsr/co
   y_0 = sensor(x_0) published at t_0 = 0; then per period k: the controller answers y_k stamped t_k; the plant
   accepts it (or, dropped, holds the last one), applies the actuator model, saturates, integrates to t_k+1 and
   publishes y_k+1 = sensor(x_k+1); it stops after the step that reaches end_time_s (the trajectory's t_f).
+  An own-guidance approach (needs_navigation) also gets the navigation and deployer readings of period k (the
+  plant node publishes them before y_k), the attitude as decoded from the wire (nav_views.angle_received).
 With the same configuration and seeds the true-state stream is bit-identical to the ROS lockstep SIL
 (tests/test_core_loop.py). Planning is done once per distinct nominal configuration and cached: the
 planner never sees the dispersions (it plans from the scenario's nominal initial state, as on orbit).
@@ -248,10 +250,13 @@ class Replanner:
         return trig.target_ns, Trajectory.from_msg(tail.to_msg())
 
 
-def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner | None = None) -> LoopResult:
+def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner | None = None,
+        observer=None) -> LoopResult:
     """One closed-loop run on `trajectory` (wire form). Never raises for a run that goes wrong inside the
     loop: divergence of the integrator or an invalid state ends the run with status 'diverged'. With a
-    `replanner` (its base plan should be `trajectory`) the versions it makes apply from their targets."""
+    `replanner` (its base plan should be `trajectory`) the versions it makes apply from their targets.
+    `observer(plant)`, optional, is called at every state (t_0 and after each period; it may read the plant's
+    truth, beads included, for figures and metrics; it must not change it)."""
     from tsr_controller.tracking import TrajectoryVersions
 
     w0, c0 = time.perf_counter(), time.process_time()
@@ -276,6 +281,7 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
         nav_values = plant_defaults()
         nav_values.update(plant_params.check(cfg.plant))
         nav_sensor = NavSensor(plant_params.nav_sensor_config_from_values(nav_values))
+        from tsr_msgs_py.nav_views import angle_received  # the attitude as the controller node decodes it
         wants_load_cell = bool(getattr(ctrl, "needs_load_cell", False))
         previous = (0.0, 0.0, 0.0, 0.0)
     period_ns = plant.config.period_ns
@@ -295,6 +301,8 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
         t = t_ns // ns + (t_ns % ns) * 1e-9  # tracking.stamp_time: the float the subscriber sees
         ts.append(t)
         xs.append(x_true)
+        if observer is not None:
+            observer(plant)
         if record_y:
             ys.append(y)
         if versions is not None:
@@ -310,6 +318,7 @@ def fly(cfg: LoopConfig, trajectory, record_y: bool = True, replanner: Replanner
             u = command(t_ns, y)
         else:
             nav, dep = nav_sensor.measure_plant(plant)
+            nav = dataclasses.replace(nav, phi=angle_received(nav.phi))  # the wire form (nav_views.Odometry)
             u = command(t_ns, PeriodInputs(t_ns, tuple(y), nav, dep, previous,
                                            load_cell_C(plant) if wants_load_cell else None))
             u = previous = tuple(float(v) for v in u)

@@ -22,7 +22,7 @@ from .cw import MinEnergyTransfer, cw_drift
 APPROACHES = ("free-flyer", "tether-aware", "straight-line")  # the last: measured, fails (docs/approach.md)
 
 
-GUIDANCE_COSTS = ("energy", "fuel")  # guidance.BrakeGuidanceConfig.cost (docs/approach.md section 11)
+GUIDANCE_COSTS = ("energy", "fuel")  # guidance.BrakeGuidanceConfig.cost (docs/approach.md section 13)
 
 
 class ApproachConfigError(ValueError):

@@ -11,7 +11,7 @@ controls: thrust F (world, |F| <= thrust_max so any attitude keeps each body axi
 line tension at C, T, with  T_floor <= T <= T_floor + (T_brake - T_floor) / (1 + (|r| / l_brake)^4):
 braking allowed only while the line is short. Passive reel: r . r' >= 0. Start: the scenario state; end:
 the capture point at rest. Cost: integral of |F|^2 / 2 (the chapter's energy cost) + a small smoothing of T; or, with
-cost="fuel", the body-axis fuel integral |F_along| + |F_across| (+ small regularising terms, docs/approach.md sec. 11).
+cost="fuel", the body-axis fuel integral |F_along| + |F_across| (+ small regularising terms, docs/approach.md sec. 13).
 The reel's set-point is the planned tension (optionally plus the straight line's deceleration, measured
 worse), its feed-forward the plan's range acceleration. Trapezoidal collocation on a grid refined at the start; IPOPT.
 """
@@ -46,10 +46,10 @@ class BrakeGuidanceConfig:
     fuel_rate_weight: float = 1.0  # [s^2 / N]: weight of integral |F'|^2 dt, smooths the bang-off-bang switches
     # range rate >= range_rate_slope_m_s2 * (t_f - t): the reel pays out until t_f. Without it the fuel plan lets the
     # line brake the robot, arrives early and holds at rest against the line (400 s: from 337 s), where on the string
-    # the line swings taut (docs/approach.md section 11). None: 0 for the energy cost, FUEL_RANGE_RATE_SLOPE for fuel
+    # the line swings taut (docs/approach.md section 13). None: 0 for the energy cost, FUEL_RANGE_RATE_SLOPE for fuel
     range_rate_slope_m_s2: float | None = None
     # weight of integral T'^2 dt [s^2/N: N s per (N/s)^2 s], the end of the early braking ramps over ~10 s instead of
-    # ~2 s (the fuel plan's, with 1e-2: the C end went slack and snapped, docs/approach.md section 11).
+    # ~2 s (the fuel plan's, with 1e-2: the C end went slack and snapped, docs/approach.md section 13).
     # None: 1e-2 for the energy cost, FUEL_TENSION_RATE_WEIGHT for fuel
     tension_rate_weight: float | None = None
 
