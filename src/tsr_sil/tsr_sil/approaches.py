@@ -149,6 +149,9 @@ register("free-flyer", _navigation_factory("free-flyer"))  # issue 15's baseline
 # hold; tether-aware-nominal: planned once from the nominal start (sections 8-10); both also in the ROS graph
 register("tether-aware", _navigation_factory("tether-aware"))
 register("tether-aware-nominal", _navigation_factory("tether-aware-nominal"))
+# the fuel-cost (L1) guidance (docs/approach.md section 16): on the shipped approach, and as measured there (nominal start)
+register("tether-aware-fuel", _navigation_factory("tether-aware", guidance_cost="fuel"))
+register("tether-aware-nominal-fuel", _navigation_factory("tether-aware-nominal", guidance_cost="fuel"))
 register("tether-aware-loadcell", _navigation_factory("tether-aware-nominal", load_cell=True))  # idealization (§4)
 # the ablations measured in docs/approach.md section 15 (core loop only)
 register("tether-aware-first-sample", _navigation_factory("tether-aware-nominal", plan_start="first-sample"))

@@ -26,6 +26,9 @@ APPROACHES = ("free-flyer", "tether-aware", "straight-line")  # the last: measur
 PLAN_STARTS = ("nominal", "first-sample")  # where the guidance is planned from (docs/approach.md section 15)
 
 
+GUIDANCE_COSTS = ("energy", "fuel")  # guidance.BrakeGuidanceConfig.cost (docs/approach.md section 16)
+
+
 class ApproachConfigError(ValueError):
     """An approach parameter is not acceptable; the message says why."""
 
@@ -49,6 +52,7 @@ class ApproachConfig:
     min_line_force_N: float = 1e-3  # below this the attitude follows the chord instead of the line
     plan_start: str = "nominal"  # "first-sample": plan at the first command from the measured C state
     attitude_hold: bool = False  # estimator adapter: below its gate the attitude holds the last line angle
+    guidance_cost: str = "energy"  # tether-aware guidance: "energy" (integral |F|^2/2) or "fuel" (integral |F|_1)
 
     def __post_init__(self):
         if self.approach not in APPROACHES:
@@ -77,6 +81,8 @@ class ApproachConfig:
         for name, v, lo, hi in checks:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
                 raise ApproachConfigError(f"{name}={v!r} must be a number in [{lo:g}, {hi:g}]")
+        if self.guidance_cost not in GUIDANCE_COSTS:
+            raise ApproachConfigError(f"guidance_cost {self.guidance_cost!r} not in {GUIDANCE_COSTS}")
         if not self.deploy_accel_min < 0 < self.deploy_accel_max:
             raise ApproachConfigError(f"deploy acceleration limits [{self.deploy_accel_min}, {self.deploy_accel_max}] "
                                       "must bracket 0")

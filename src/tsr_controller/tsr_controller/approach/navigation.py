@@ -80,7 +80,7 @@ class NavigationController:
         if self.estimated is not None:
             return tuple(float(v) for v in self.estimated.command(t_ns, nav, deployer))
         inp = ApproachInputs(t_ns * 1e-9, tuple(nav.r_C), tuple(nav.v_C), nav.phi, nav.phi_dot, deployer.l0,
-                             deployer.l0_dot, deployer.tension_P, line_force_C)
+                             max(0.0, deployer.l0_dot), deployer.tension_P, line_force_C)  # passive reel: noise < 0
         return tuple(float(v) for v in self.approach.command(t_ns, inp))
 
     def reject(self, t_ns: int) -> tuple:
