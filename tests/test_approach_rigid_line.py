@@ -78,11 +78,13 @@ def test_reel_reading_configuration_is_validated(changes, named):
         ctl.ApproachConfig(reel=laws.ReelGains(**changes))
 
 
-@pytest.mark.parametrize("seed", [0])
+@pytest.mark.parametrize("seed", [0, 1])
 def test_tether_aware_captures_on_the_coupled_plant(seed):
-    """The estimator in the loop, typical sensor noise, the chapter's deviations, t_f = 300 s. On main (the
-    sign-blind reading) C misses by 20 m at t_f: the straight line pushed the robot and the reel let it run on.
-    (At t_f = 230 s it still misses by 3-4 m: the tangential thrust saturates, docs/approach.md section 14.)"""
+    """The shipped approach, the estimator in the loop, typical sensor noise, the chapter's deviations,
+    t_f = 300 s. With the sign-blind reading C missed by 20 m at t_f: the straight line pushed the robot and the
+    reel let it run on. Without the straight-line inertia in the reel set-point (section 15's approach,
+    tether-aware-first-sample-slack-hold) seed 0 misses by 0.61 m at t_f (0.62 m over the hold), docs/approach.md
+    section 14.1. (At t_f = 230 s it still misses on seed 1 by 1.9 m: the thrust saturates, section 14.)"""
     s = tsr_sil.fly(RunSpec(plant_model="coupled", approach="tether-aware", deviation=True, tf_s=300.0,
                             sensors=NOISE, sensor_seed=seed))
     cap = s["capture"]

@@ -145,8 +145,9 @@ def _navigation_factory(approach: str, load_cell: bool = False, **changes):
 
 
 register("free-flyer", _navigation_factory("free-flyer"))  # issue 15's baseline, the estimator in the loop
-# tether-aware (docs/approach.md section 15): planned from the measured release, slack-aware reel brake, attitude
-# hold; tether-aware-nominal: planned once from the nominal start (sections 8-10); both also in the ROS graph
+# tether-aware (docs/approach.md sections 15, 14.1): planned from the measured release, slack-aware reel brake, attitude
+# hold, straight-line inertia in the reel set-point; tether-aware-nominal: planned once from the nominal start
+# (sections 8-10); both also in the ROS graph
 register("tether-aware", _navigation_factory("tether-aware"))
 register("tether-aware-nominal", _navigation_factory("tether-aware-nominal"))
 # the fuel-cost (L1) guidance (docs/approach.md section 16): on the shipped approach, and as measured there (nominal start)
@@ -159,4 +160,5 @@ register("tether-aware-first-sample-slack", _navigation_factory("tether-aware-no
                                                                 slack_reel=True))
 register("tether-aware-first-sample-hold", _navigation_factory(  # ablation: no slack-aware brake
     "tether-aware-nominal", plan_start="first-sample", attitude_hold=True))
-register("tether-aware-first-sample-slack-hold", _navigation_factory("tether-aware"))  # = tether-aware (its rows' name)
+# = tether-aware as section 15 measured it (its rows' name), without the line-inertia set-point of section 14.1
+register("tether-aware-first-sample-slack-hold", _navigation_factory("tether-aware", straight_line_inertia=False))

@@ -213,11 +213,14 @@ SLACK_REEL = laws.ReelGains(slack_T_N=0.025)  # the slack-aware brake below half
 
 
 def default_config(approach: str = "tether-aware", t_f: float = 230.0, slack_reel: bool = False,
-                   **changes) -> ApproachConfig:
+                   straight_line_inertia: bool = False, **changes) -> ApproachConfig:
     """The shipped configuration of an approach: the free-flyer baseline regulates the tension at P only
     (as issue 15 describes it); the tether-aware approach adds the reel's outer loop on the tension at C;
-    slack_reel: with the reel's slack-aware brake (SLACK_REEL)."""
+    slack_reel: with the reel's slack-aware brake (SLACK_REEL); straight_line_inertia: the reel set-point also
+    carries a straight line's own inertial load (laws.ReelGains.straight_line_inertia, section 14.1)."""
     reel = laws.ReelGains(k_C=0.0) if approach == "free-flyer" else (SLACK_REEL if slack_reel else laws.ReelGains())
+    if straight_line_inertia:
+        reel = dataclasses.replace(reel, straight_line_inertia=True)
     return ApproachConfig(**{"approach": approach, "t_f": t_f, "reel": reel, **changes})
 
 

@@ -25,8 +25,10 @@ from .inputs import ApproachInputs
 # controller.default_config (the same for the node and the core loop, tsr_sil.approaches)
 VARIANTS = {
     # the shipped tether-aware approach (docs/approach.md section 15): the guidance planned at the first command
-    # from the measured release, the reel's slack-aware brake, the attitude held below the estimate's gate
-    "tether-aware": ("tether-aware", dict(plan_start="first-sample", slack_reel=True, attitude_hold=True)),
+    # from the measured release, the reel's slack-aware brake, the attitude held below the estimate's gate, and
+    # (section 14.1) the reel set-point carrying a straight line's own inertial load, weighted by straightness
+    "tether-aware": ("tether-aware", dict(plan_start="first-sample", slack_reel=True, attitude_hold=True,
+                                          straight_line_inertia=True)),
     "tether-aware-nominal": ("tether-aware", {}),  # planned once from the scenario's nominal start (before it)
     "free-flyer": ("free-flyer", {}),  # issue 15's baseline
 }
