@@ -253,9 +253,10 @@ def validate(args) -> tuple[RunSpec, RunnerOptions]:
     """Refuse bad options before any work starts (UsageError naming the option); the run's spec and options."""
     spec = spec_from_args(args)
     options = options_from_args(args)
-    from .approaches import node_approach
+    from .approaches import APPROACHES, node_approach
     if node_approach(spec.approach) is None and (options.processes or options.bag is not None):
+        graph = ", ".join(name for name in APPROACHES if node_approach(name) == name)
         raise UsageError(f"--approach {spec.approach}: the core loop only, not the ROS graph (--processes, --bag): "
-                         "the controller node runs chapter, tether-aware and free-flyer; a perfect load cell at C "
-                         "reads the truth plant; without those options tsr-sil flies it on the core loop")
+                         f"the controller node runs {graph} (a variant's settings or a perfect load cell at C are "
+                         "not node parameters); without those options tsr-sil flies it on the core loop")
     return spec, options
