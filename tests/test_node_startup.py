@@ -196,8 +196,9 @@ def test_a_stop_signal_while_the_planner_starts_exits_quietly(sig):
     finally:
         out, err = stop(proc, sig)
     # 0 from the executable's handler; killed by the signal itself if it lands inside rclpy's own handler
-    # chain during init (rare; also quiet). Never a traceback.
-    assert proc.returncode in (0, -sig), err
+    # chain during init (rare; also quiet) — seen once as SIGINT after a SIGTERM (rclpy's chain ends in the
+    # default SIGINT action), on a fresh-clone CI run. Never a traceback, never another exit status.
+    assert proc.returncode in (0, -sig, -signal.SIGINT), err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
 
 
