@@ -101,7 +101,12 @@ def test_sigint_stops_a_local_cluster_campaign_keeping_finished_runs(tmp_path):
     import psutil
     path = write(tmp_path, dict(SMALL, runs=1000, end_time_s=5.0))
     out = tmp_path / "out"
-    proc = subprocess.Popen([str(VENV_BIN / "tsr-campaign"), str(path), "--workers", "1", "--out", str(out)],
+    # as from a terminal: SIGINT at its default disposition (a CI job started in the background inherits it
+    # ignored, and an ignored signal stays ignored across exec: Python would then never raise KeyboardInterrupt)
+    with_default_sigint = [sys.executable, "-c", "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL);"
+                           " os.execv(sys.argv[1], sys.argv[1:])"]
+    proc = subprocess.Popen([*with_default_sigint, str(VENV_BIN / "tsr-campaign"), str(path), "--workers", "1",
+                             "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     kids = []
     try:
