@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 FIGURES = ("shape", "tensions", "campaign")
-DEFAULT_CAMPAIGN = Path("docs/campaign/truth_dispersions/runs_plan_prior.jsonl")
+DEFAULT_CAMPAIGN = Path("docs/campaign/truth_dispersions/runs_tether_aware_shipped.jsonl")
 CAPTURE_TOLERANCE_M = 0.5
 TENSION_LIMIT_N = 2.0  # issue 15's snap-load target
 TENSION_FLOOR_PLOT_N = 1e-3  # a slack period (0 N) is drawn here on the log axis
