@@ -9,6 +9,8 @@ import numpy as np
 from tsr_plant import model, scenario
 from tsr_plant.integrator import Stepper
 
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never multicast on the machine's network
+
 
 def per_call_us(fn, n=20000, repeats=5):
     fn()

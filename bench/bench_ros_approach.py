@@ -15,6 +15,8 @@ import sys
 import time
 from pathlib import Path
 
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never multicast on the machine's network
+
 BIN = Path(sys.executable).parent
 
 

@@ -12,6 +12,8 @@ import tempfile
 
 from tsr_sil import sil
 
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never multicast on the machine's network
+
 TARGETS = {False: 200.0, True: 100.0}  # issue: >= 200x in-process, >= 100x with --processes (10 Hz)
 
 

@@ -13,6 +13,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never multicast on the machine's network
+
 CASES = {
     "nominal": [],
     "mu+20%": ["--plant-param", "mu=0.0054"],
